@@ -1,0 +1,50 @@
+# The two commands of the quick start are `make demo` and `make test`; each sets up .venv first.
+SHELL := /bin/bash
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+PACKAGES := $(wildcard ros_ws/src/*/setup.py)
+REAL_SCANS ?= ../shared/data/real_scans
+PYTEST_ARGS ?=
+
+# DDS stays on this machine unless the caller chose otherwise (on a robot they will).
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+# One thread per process: these machines have two cores and BLAS oversubscribes them.
+export OMP_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS ?= 1
+
+.PHONY: venv test demo bench lint colcon clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt requirements-dev.txt $(PACKAGES)
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || \
+	  { echo "reff needs Python 3.11 (found $$($(PYTHON) --version)); set PYTHON=..." >&2; exit 1; }
+	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
+	  $(foreach p,$(PACKAGES),-e $(dir $(p)))
+	@touch $(STAMP)
+
+test: $(STAMP)
+	$(VPY) -m pytest $(PYTEST_ARGS)
+
+demo: $(STAMP)
+	@test -d $(REAL_SCANS)/ccny_scan_tools_demo_ros2 || \
+	  { echo "make demo: the real recording is missing at $(REAL_SCANS); set REAL_SCANS=..." >&2; exit 1; }
+	$(VENV)/bin/scan_trace $(REAL_SCANS)/ccny_scan_tools_demo_ros2 --every 20
+
+bench: $(STAMP)
+	$(VPY) bench/bench_reward_core.py
+
+lint: $(STAMP)
+	$(VPY) -m flake8
+
+colcon: $(STAMP)
+	d=$$(mktemp -d) && PATH=$(CURDIR)/$(VENV)/bin:$$PATH $(VENV)/bin/colcon --log-base $$d/log \
+	  build --base-paths ros_ws/src --build-base $$d/build --install-base $$d/install && \
+	  echo "installed into $$d/install"
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -1,0 +1,1 @@
+"""reff_sim: see the package README section in the repository's README.md."""

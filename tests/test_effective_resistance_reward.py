@@ -1,0 +1,79 @@
+"""The whole per-step reward: vicinities to r_int, r_total and kappa."""
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
+
+CATEGORIES = ('buttons', 'goal', 'hazards', 'gremlins')
+
+
+def lidar(envs=1, bins=32):
+    return np.zeros((envs, len(CATEGORIES), bins))
+
+
+def test_moving_toward_the_goal_earns_positive_r_int():
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES), num_envs=1)
+    far, near = lidar(), lidar()
+    far[0, 1, 4:6] = [0.40, 0.38]
+    near[0, 1, 4:6] = [0.60, 0.58]
+    start = reward.reset(far)
+    step = reward.step(near, extrinsic=np.array([0.1]))
+    expected = start.resistance[0] - step.metrics.resistance[0]
+    assert expected > 0
+    assert step.intrinsic[0] == pytest.approx(expected)
+    assert step.total[0] == pytest.approx(0.1 + 10.0 * expected)
+
+
+def test_losing_and_recovering_the_goal():
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES), num_envs=2)
+    seen, unseen = lidar(2), lidar(2)
+    seen[:, 1, 0] = 0.5
+    reward.reset(np.stack([seen[0], unseen[1]]))
+    step = reward.step(np.stack([unseen[0], seen[1]]))
+    np.testing.assert_allclose(step.intrinsic, [-5.0, 5.0])
+    np.testing.assert_allclose(step.total, [-50.0, 50.0])
+
+
+def test_kappa_can_be_switched_off():
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES, compute_kappa=False))
+    observation = lidar()
+    observation[0, 0, 3] = 0.5
+    assert reward.reset(observation).kappa[0] == 0.0
+
+
+def test_unknown_categories_name_the_valid_ones():
+    with pytest.raises(ValueError, match='buttons, goal, hazards, gremlins'):
+        RewardConfig(CATEGORIES, goal_category='target')
+    with pytest.raises(ValueError, match='valid|categories are'):
+        RewardConfig(CATEGORIES).category_index('walls')
+    with pytest.raises(ValueError, match='distinct'):
+        RewardConfig(('goal', 'goal'))
+    with pytest.raises(ValueError, match='at least one'):
+        RewardConfig(())
+
+
+def test_wrong_shapes_and_bad_rewards_raise():
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES), num_envs=2)
+    with pytest.raises(ValueError, match=r'shape \(2, 4, 32\)'):
+        reward.reset(lidar(3))
+    reward.reset(lidar(2))
+    with pytest.raises(ValueError, match='finite rewards'):
+        reward.step(lidar(2), extrinsic=np.array([0.0, np.nan]))
+
+
+observations = st.lists(st.sampled_from([0.0, 0.0, 0.0, 0.05, 0.2, 0.5, 0.51, 0.9, 1.0]),
+                        min_size=4 * 16, max_size=4 * 16)
+
+
+@settings(max_examples=100, derandomize=True, deadline=None)
+@given(st.lists(observations, min_size=2, max_size=6))
+def test_no_nan_ever_leaves_as_a_reward(sequence):
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES), num_envs=1, num_bins=16)
+    frames = [np.array(frame).reshape(1, 4, 16) for frame in sequence]
+    reward.reset(frames[0])
+    for frame in frames[1:]:
+        step = reward.step(frame, extrinsic=np.array([0.0]))
+        assert np.all(np.isfinite(step.intrinsic)) and np.all(np.isfinite(step.total))
+        assert np.all(np.isfinite(step.metrics.kappa))

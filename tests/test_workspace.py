@@ -1,0 +1,75 @@
+"""The ament layout: colcon builds ros_ws, and `ros2 run` would find the executables."""
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+import xml.etree.ElementTree as ElementTree
+
+import pytest
+
+from conftest import REPO
+
+PACKAGES = ['reff_policy', 'reff_reward', 'reff_sim']
+SOURCE = REPO / 'ros_ws' / 'src'
+
+
+@pytest.mark.parametrize('package', PACKAGES)
+def test_package_layout(package):
+    root = SOURCE / package
+    manifest = ElementTree.parse(root / 'package.xml').getroot()
+    assert manifest.tag == 'package' and manifest.get('format') == '3'
+    assert manifest.findtext('name') == package
+    assert manifest.find('export/build_type').text == 'ament_python'
+    assert (root / 'resource' / package).is_file()
+    assert (root / package / '__init__.py').is_file()
+    assert (root / package / 'py.typed').is_file()
+    assert f'install_scripts=$base/lib/{package}' in (root / 'setup.cfg').read_text()
+
+
+@pytest.fixture(scope='module')
+def colcon_install(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp('colcon')
+    bin_dir = Path(sys.executable).parent
+    env = dict(os.environ, PATH=f'{bin_dir}{os.pathsep}{os.environ["PATH"]}')
+    result = subprocess.run(
+        [str(bin_dir / 'colcon'), '--log-base', str(base / 'log'), 'build',
+         '--base-paths', str(SOURCE), '--build-base', str(base / 'build'),
+         '--install-base', str(base / 'install')],
+        cwd=base, env=env, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return base / 'install'
+
+
+def test_colcon_installs_every_package(colcon_install):
+    for package in PACKAGES:
+        assert (colcon_install / package / 'share' / package / 'package.xml').is_file()
+        marker = colcon_install / package / 'share/ament_index/resource_index/packages'
+        assert (marker / package).is_file()
+
+
+def test_installed_executable_is_where_ros2_run_looks(colcon_install):
+    from ament_index_python.packages import get_package_prefix
+
+    site = next((colcon_install / 'reff_reward' / 'lib').glob('python3*/site-packages'))
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(colcon_install / 'reff_reward'),
+               PYTHONPATH=str(site))
+    old = os.environ.get('AMENT_PREFIX_PATH')
+    os.environ['AMENT_PREFIX_PATH'] = env['AMENT_PREFIX_PATH']
+    try:
+        prefix = Path(get_package_prefix('reff_reward'))
+    finally:
+        if old is None:
+            del os.environ['AMENT_PREFIX_PATH']
+        else:
+            os.environ['AMENT_PREFIX_PATH'] = old
+    executable = prefix / 'lib' / 'reff_reward' / 'scan_trace'
+    assert os.access(executable, os.X_OK)
+    result = subprocess.run([str(executable), '--help'], env=env, capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert 'usage: scan_trace' in result.stdout
+    where = subprocess.run(
+        [sys.executable, '-c', 'import reff_reward; print(reff_reward.__file__)'],
+        env=env, capture_output=True, text=True, timeout=60)
+    assert where.stdout.strip().startswith(str(site))
