@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from reff_reward.effective_resistance import (
-    algebraic_connectivity, algebraic_connectivity_batch, effective_resistance,
+    algebraic_connectivity, effective_resistance,
     effective_resistance_batch, is_connected, laplacian)
 
 PROPERTY = settings(max_examples=150, derandomize=True, deadline=None)
@@ -179,17 +179,6 @@ def test_batch_survives_a_disconnected_graph():
     result = effective_resistance_batch(np.stack([good, cut]), 0, 1)
     assert result[0] == pytest.approx(2.0 / 3.0)
     assert result[1] == math.inf
-
-
-def test_kappa_batch_ignores_padding():
-    triangle = np.ones((3, 3)) - np.eye(3)
-    padded = np.zeros((2, 5, 5))
-    padded[0, :3, :3] = triangle
-    padded[1, :1, :1] = 0.0
-    valid = np.array([[1, 1, 1, 0, 0], [1, 0, 0, 0, 0]], bool)
-    kappa = algebraic_connectivity_batch(laplacian(padded), valid)
-    assert kappa[0] == pytest.approx(3.0)
-    assert kappa[1] == 0.0
 
 
 @pytest.mark.parametrize('weights, message', [

@@ -6,7 +6,8 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from reff_reward.effective_resistance import effective_resistance, is_connected
+from reff_reward.effective_resistance import (
+    algebraic_connectivity, effective_resistance, is_connected)
 from reff_reward.graph import build_graph, build_graph_batch, GraphConfig
 from reff_reward.scan_model import pseudo_lidar_bearings
 
@@ -137,7 +138,7 @@ def test_every_graph_is_connected_with_weights_in_0_1(batch_rings):
         assert is_connected(w)
         if graph.goal_index is not None:
             assert resistance[e] == pytest.approx(effective_resistance(w, 0, 1), rel=1e-10)
-        assert kappa[e] >= 0 and math.isfinite(kappa[e])
+        assert kappa[e] == pytest.approx(algebraic_connectivity(w), rel=1e-9, abs=1e-12)
         assert (kappa[e] > 0) == (len(w) > 1)
 
 
@@ -150,6 +151,13 @@ def test_batch_equals_graph_by_graph():
         alone = build_graph(vicinity[e], bearings, 1)
         together = batch.graph(e)
         np.testing.assert_allclose(alone.weights, together.weights, rtol=0, atol=0)
+    kappa = batch.algebraic_connectivity()
+    resistance = batch.effective_resistance()
+    for e in range(6):
+        w = batch.graph(e).weights
+        assert kappa[e] == pytest.approx(algebraic_connectivity(w), rel=1e-9)
+        if batch.goal_visible[e]:
+            assert resistance[e] == pytest.approx(effective_resistance(w, 0, 1), rel=1e-10)
 
 
 @pytest.mark.parametrize('vicinity, message', [

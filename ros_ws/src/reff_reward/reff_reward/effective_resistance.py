@@ -22,20 +22,34 @@ import math
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
+from reff_reward.graph_kernels import (
+    CHECK_ASYMMETRIC, check_conductances, CHECK_NEGATIVE, CHECK_NOT_FINITE, CHECK_OK,
+    pair_resistance)
+
 _PIVOT_FLOOR = 1e-12
 """Relative size below which a Cholesky pivot counts as zero (a disconnected part)."""
 
 
+_PROBLEMS = {
+    CHECK_NOT_FINITE: 'weights must be finite (found NaN or inf)',
+    CHECK_NEGATIVE: 'weights must be non-negative conductances',
+    CHECK_ASYMMETRIC: 'weights must be symmetric (the graph is undirected)',
+}
+
+
+def _check_stack(weights: np.ndarray) -> np.ndarray:
+    """Return ``weights``, a C-contiguous (E, n, n) float64 stack, or raise ValueError."""
+    problem = check_conductances(weights)
+    if problem != CHECK_OK:
+        raise ValueError(_PROBLEMS[problem])
+    return weights
+
+
 def _check_weights(weights: np.ndarray) -> np.ndarray:
-    weights = np.asarray(weights, dtype=np.float64)
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
     if weights.ndim != 2 or weights.shape[0] != weights.shape[1] or weights.shape[0] == 0:
         raise ValueError(f'weights must be a non-empty square matrix, got shape {weights.shape}')
-    if not np.isfinite(weights).all():
-        raise ValueError('weights must be finite (found NaN or inf)')
-    if (weights < 0.0).any():
-        raise ValueError('weights must be non-negative conductances')
-    if not np.array_equal(weights, weights.T):
-        raise ValueError('weights must be symmetric (the graph is undirected)')
+    _check_stack(weights[None])
     return weights
 
 
@@ -95,31 +109,11 @@ def effective_resistance(weights: np.ndarray, u: int, v: int) -> float:
     v = _check_node(v, n, 'v')
     if u == v:
         return 0.0
-    order = _grounded_order(n, u, v)
-    grounded = laplacian(weights)[np.ix_(order, order)]
-    try:
-        factor = np.linalg.cholesky(grounded)
-    except np.linalg.LinAlgError:
+    out = np.empty(1)
+    pair_resistance(weights[None], u, v, _PIVOT_FLOOR, out)
+    if np.isnan(out[0]):
         return _resistance_by_components(weights, u, v)
-    pivots = np.diagonal(factor)
-    scale = max(float(np.max(np.diagonal(grounded))), 1e-300)
-    if float(np.min(pivots)) ** 2 <= _PIVOT_FLOOR * scale:
-        # A part of the graph is cut off from v: solve on u's component only.
-        return _resistance_by_components(weights, u, v)
-    return 1.0 / float(pivots[-1]) ** 2
-
-
-def resistance_from_grounded_factor(grounded: np.ndarray) -> np.ndarray:
-    """Return ``R_eff`` between the grounded node and the last node, for a stack.
-
-    :param grounded: (..., m, m) grounded Laplacians, symmetric positive definite,
-        with the node of interest last. Rows of absent (padding) nodes hold an
-        identity block, which leaves the result exact.
-    :raises numpy.linalg.LinAlgError: if any matrix is not positive definite.
-    """
-    factor = np.linalg.cholesky(grounded)
-    last = factor[..., -1, -1]
-    return 1.0 / (last * last)
+    return float(out[0])
 
 
 def effective_resistance_batch(weights: np.ndarray, u: int, v: int) -> np.ndarray:
@@ -131,27 +125,21 @@ def effective_resistance_batch(weights: np.ndarray, u: int, v: int) -> np.ndarra
     :param weights: (E, n, n) symmetric non-negative conductances.
     :returns: (E,) float64; inf where u and v are disconnected.
     """
-    weights = np.asarray(weights, dtype=np.float64)
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
     if weights.ndim != 3 or weights.shape[1] != weights.shape[2] or weights.shape[1] == 0:
         raise ValueError(f'weights must have shape (E, n, n), got {weights.shape}')
-    if not np.isfinite(weights).all() or (weights < 0.0).any():
-        raise ValueError('weights must be finite and non-negative')
-    if not np.array_equal(weights, np.swapaxes(weights, 1, 2)):
-        raise ValueError('each weight matrix must be symmetric')
+    _check_stack(weights)
     n = weights.shape[1]
     u = _check_node(u, n, 'u')
     v = _check_node(v, n, 'v')
     if u == v:
         return np.zeros(weights.shape[0])
-    order = _grounded_order(n, u, v)
-    grounded = laplacian(weights)[:, order[:, None], order[None, :]]
-    # Isolated nodes have an all-zero row; a unit diagonal keeps them out of the way.
-    diagonal = np.einsum('...ii->...i', grounded)
-    diagonal[diagonal == 0.0] = 1.0
-    try:
-        return resistance_from_grounded_factor(grounded)
-    except np.linalg.LinAlgError:
-        return np.array([effective_resistance(w, u, v) for w in weights])
+    out = np.empty(weights.shape[0])
+    pair_resistance(weights, u, v, _PIVOT_FLOOR, out)
+    for e in np.flatnonzero(np.isnan(out)):
+        # Padding nodes and cut-off parts: solve on u's connected component.
+        out[e] = _resistance_by_components(weights[e], u, v)
+    return out
 
 
 def is_connected(weights: np.ndarray) -> bool:
@@ -167,25 +155,3 @@ def algebraic_connectivity(weights: np.ndarray) -> float:
     if weights.shape[0] < 2 or not is_connected(weights):
         return 0.0
     return float(np.linalg.eigvalsh(laplacian(weights))[1])
-
-
-def algebraic_connectivity_batch(laplacians: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Return lambda_2 for a stack of padded Laplacians of connected graphs.
-
-    :param laplacians: (E, n, n) Laplacians; rows and columns of padding nodes are zero.
-    :param valid: (E, n) bool, the nodes that exist. The existing nodes of each
-        graph must form one connected graph (true by construction for Algorithm 1).
-    :returns: (E,) lambda_2 of each graph over its existing nodes; 0 where it has one node.
-    """
-    laplacians = np.array(laplacians, dtype=np.float64)
-    valid = np.asarray(valid, dtype=bool)
-    n = laplacians.shape[-1]
-    # Give each padding node an eigenvalue far above any real one (at most 2 n max w)
-    # so the sorted spectrum's second entry is the graph's own lambda_2.
-    high = 2.0 * n * max(float(np.abs(laplacians).max(initial=0.0)), 1.0) + 1.0
-    diagonal = np.einsum('...ii->...i', laplacians)
-    diagonal[~valid] = high
-    eigenvalues = np.linalg.eigvalsh(laplacians)
-    kappa = np.maximum(eigenvalues[:, 1], 0.0)
-    kappa[valid.sum(axis=1) < 2] = 0.0
-    return kappa

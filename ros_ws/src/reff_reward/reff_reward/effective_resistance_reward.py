@@ -96,8 +96,14 @@ class EffectiveResistanceReward:
         :param num_bins: bins per category when ``bearings`` is None.
         """
         self.config = config
-        self.bearings = pseudo_lidar_bearings(num_bins) if bearings is None else np.asarray(
+        bearings = pseudo_lidar_bearings(num_bins) if bearings is None else np.asarray(
             bearings, dtype=np.float64)
+        if bearings.ndim == 1:
+            bearings = np.broadcast_to(bearings, (len(config.categories), bearings.shape[0]))
+        if bearings.ndim != 2 or bearings.shape[0] != len(config.categories):
+            raise ValueError(f'bearings must have shape (bins,) or ({len(config.categories)}, '
+                             f'bins), got {bearings.shape}')
+        self.bearings = np.ascontiguousarray(bearings)
         self._tracker = IntrinsicRewardTracker(num_envs, config.weights.beta)
 
     @property

@@ -29,8 +29,10 @@ continuously as the readings change.
 Layout of a :class:`GraphBatch`: slot 0 is the agent, slots 1 .. N-2 the object
 nodes of each environment in category order then scan order (unused slots are
 padding), slot N-1 the goal. Keeping the goal last lets
-:func:`reff_reward.effective_resistance.resistance_from_grounded_factor` read
-R_eff(agent, goal) off one Cholesky factorisation.
+R_eff(agent, goal) be read off one Cholesky factorisation of the grounded
+Laplacian (see :mod:`reff_reward.effective_resistance`).
+
+The loops themselves live in :mod:`reff_reward.graph_kernels`.
 """
 
 from dataclasses import dataclass
@@ -38,9 +40,11 @@ import math
 
 import numpy as np
 
-from reff_reward.effective_resistance import (
-    algebraic_connectivity_batch, laplacian, resistance_from_grounded_factor)
-from reff_reward.segmentation import check_tau, DEFAULT_TAU, segment_labels
+from reff_reward.effective_resistance import laplacian
+from reff_reward.graph_kernels import (
+    build_graphs, fiedler_values, grounded_resistance, label_segments, VICINITY_NOT_FINITE,
+    VICINITY_OK)
+from reff_reward.segmentation import check_tau, DEFAULT_TAU
 
 AGENT_CATEGORY = -1
 """Category id of the agent node."""
@@ -131,17 +135,15 @@ class GraphBatch:
 
     def effective_resistance(self) -> np.ndarray:
         """Return R_eff(agent, goal) per environment; inf where the goal is not visible."""
-        # The Laplacian with the agent's row and column removed (the agent grounded).
-        grounded = -self.weights[:, 1:, 1:]
-        diagonal = np.einsum('...ii->...i', grounded)
-        diagonal[...] = self.weights[:, 1:].sum(axis=-1)
-        diagonal[~self.valid[:, 1:]] = 1.0
-        resistance = resistance_from_grounded_factor(grounded)
-        return np.where(self.goal_visible, resistance, np.inf)
+        resistance = np.empty(self.weights.shape[0])
+        grounded_resistance(self.weights, self.valid, self.representative, resistance)
+        return resistance
 
     def algebraic_connectivity(self) -> np.ndarray:
-        """Return kappa = lambda_2 per environment."""
-        return algebraic_connectivity_batch(self.laplacians(), self.valid)
+        """Return kappa = lambda_2 per environment (0 for a lone agent)."""
+        kappa = np.empty(self.weights.shape[0])
+        fiedler_values(self.weights, self.valid, kappa)
+        return kappa
 
     def graph(self, env: int) -> LidarGraph:
         """Return environment ``env``'s graph with its existing nodes only."""
@@ -169,16 +171,10 @@ class GraphBatch:
 def _check_inputs(vicinity: np.ndarray, bearings: np.ndarray,
                   goal_category: int | None,
                   goal_override: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    vicinity = np.asarray(vicinity, dtype=np.float64)
+    vicinity = np.ascontiguousarray(vicinity, dtype=np.float64)
     if vicinity.ndim != 3 or vicinity.shape[1] == 0 or vicinity.shape[2] == 0:
         raise ValueError('vicinity must have shape (envs, categories, bins) with at least one '
                          f'category and bin, got {vicinity.shape}')
-    # min and max propagate NaN, so two reductions check finiteness and range at once.
-    low, high = vicinity.min(), vicinity.max()
-    if not (0.0 <= low and high <= 1.0):
-        if not np.isfinite(vicinity).all():
-            raise ValueError('vicinity must be finite (found NaN or inf)')
-        raise ValueError(f'vicinity values must lie in [0, 1], got range [{low}, {high}]')
     _, categories, bins = vicinity.shape
     bearings = np.asarray(bearings, dtype=np.float64)
     if bearings.shape not in ((bins,), (categories, bins)):
@@ -199,7 +195,9 @@ def _check_inputs(vicinity: np.ndarray, bearings: np.ndarray,
                              f'({vicinity.shape[0]}, 2), got {override.shape}')
         if override[:, 0].min() < 0.0 or override[:, 0].max() > 1.0:
             raise ValueError('goal_override vicinities must lie in [0, 1]')
-    return vicinity, np.broadcast_to(bearings, (categories, bins))
+    if bearings.ndim == 1:
+        bearings = np.broadcast_to(bearings, (categories, bins))
+    return vicinity, np.ascontiguousarray(bearings)
 
 
 def build_graph_batch(vicinity: np.ndarray, bearings: np.ndarray, goal_category: int | None,
@@ -217,77 +215,30 @@ def build_graph_batch(vicinity: np.ndarray, bearings: np.ndarray, goal_category:
     """
     vicinity, bearings = _check_inputs(vicinity, bearings, goal_category, goal_override)
     envs, categories, bins = vicinity.shape
-    labels = segment_labels(vicinity, config.tau, config.wrap)
-    lit = labels >= 0
-    env_of_bin, category_of_bin, bin_of_bin = np.nonzero(lit)
-    node_in_ring = labels[lit]
-    # Number the object nodes of each environment 1, 2, ... in category then scan order.
-    objects_per_ring = labels.max(axis=-1) + 1
-    if goal_category is not None:
-        objects_per_ring[:, goal_category] = 0
-    first_slot = np.cumsum(objects_per_ring, axis=1) - objects_per_ring + 1
-    slots = 2 + int(objects_per_ring.sum(axis=1).max(initial=0))
-    slot = first_slot[env_of_bin, category_of_bin] + node_in_ring
-    if goal_category is not None:
-        # All lit goal bins make one node, in the last slot.
-        slot[category_of_bin == goal_category] = slots - 1
-    node_of_bin = np.full(lit.shape, -1, dtype=np.int64)
-    node_of_bin[lit] = slot
-
-    flat = env_of_bin * slots + slot
-    readings = vicinity[lit]
-    angle = bearings[category_of_bin, bin_of_bin]
-    size = envs * slots
-    node_vicinity = np.zeros(size)
-    np.maximum.at(node_vicinity, flat, readings)
-    direction = np.bincount(flat, readings * np.cos(angle), size) + 1j * np.bincount(
-        flat, readings * np.sin(angle), size)
-    category = np.full(size, PADDING_CATEGORY, dtype=np.int64)
-    category[flat] = category_of_bin
-    node_vicinity = node_vicinity.reshape(envs, slots)
-    node_bearing = np.angle(direction).reshape(envs, slots)
-    category = category.reshape(envs, slots)
-    if goal_override is not None:
-        override = np.asarray(goal_override, dtype=np.float64)
-        seen = override[:, 0] > 0.0
-        node_vicinity[:, -1] = override[:, 0]
-        node_bearing[:, -1] = np.where(seen, override[:, 1], 0.0)
-        category[:, -1] = np.where(seen, categories, PADDING_CATEGORY)
-    category[:, 0] = AGENT_CATEGORY
-    node_vicinity[:, 0] = 1.0
-    node_bearing[:, 0] = 0.0
-    valid = category != PADDING_CATEGORY
-    is_object = category >= 0
-
-    # Positions as complex numbers x + iy; the agent sits at the origin.
-    position = config.max_dist * (1.0 - node_vicinity) * np.exp(1j * node_bearing)
-    position[:, 0] = 0.0
-    gap = np.abs(position[:, :, None] - position[:, None, :])
-    inter_vicinity = np.maximum(1.0 - gap * (1.0 / config.max_dist), config.weight_floor)
-
-    # Agent, padding and each object category get distinct group keys.
-    group = np.where(is_object, category, PADDING_CATEGORY - np.arange(slots))
-    same_category = group[:, :, None] == group[:, None, :]
-    same_category[:, np.arange(slots), np.arange(slots)] = False
-    intra = np.where(same_category, inter_vicinity, 0.0)
-    degree = intra.sum(axis=-1)
-    kinds = categories + 1
-    member = (category[:, None, :] == np.arange(kinds)[:, None])
-    score = np.where(member, degree[:, None, :], -1.0)
-    chosen = score.argmax(axis=-1)
-    present = member.any(axis=-1)
-    representative = np.zeros((envs, slots), dtype=bool)
-    representative[np.nonzero(present)[0], chosen[present]] = True
-    # One representative per category, so two distinct representatives differ in category.
-    between = representative[:, :, None] & representative[:, None, :]
-    between[:, np.arange(slots), np.arange(slots)] = False
-    weights = np.where(between, inter_vicinity, intra)
-    to_agent = np.where(is_object, np.maximum(node_vicinity, config.weight_floor), 0.0)
-    weights[:, 0, :] = to_agent
-    weights[:, :, 0] = to_agent
-    return GraphBatch(weights=weights, valid=valid, category=category, vicinity=node_vicinity,
-                      bearing=node_bearing,
-                      position=np.stack([position.real, position.imag], axis=-1),
+    goal = -1 if goal_category is None else int(goal_category)
+    labels = np.empty((envs, categories, bins), dtype=np.int64)
+    counts = np.empty((envs, categories), dtype=np.int64)
+    status, most_objects = label_segments(vicinity, config.tau, config.wrap, goal, labels, counts)
+    if status == VICINITY_NOT_FINITE:
+        raise ValueError('vicinity must be finite (found NaN or inf)')
+    if status != VICINITY_OK:
+        raise ValueError('vicinity values must lie in [0, 1], got range '
+                         f'[{vicinity.min()}, {vicinity.max()}]')
+    slots = 2 + most_objects
+    override = (np.empty((0, 2)) if goal_override is None
+                else np.ascontiguousarray(goal_override, dtype=np.float64))
+    weights = np.empty((envs, slots, slots))
+    category = np.empty((envs, slots), dtype=np.int64)
+    node_vicinity = np.empty((envs, slots))
+    node_bearing = np.empty((envs, slots))
+    position = np.empty((envs, slots, 2))
+    representative = np.empty((envs, slots), dtype=bool)
+    node_of_bin = np.empty((envs, categories, bins), dtype=np.int64)
+    build_graphs(vicinity, bearings, labels, counts, goal, override,
+                 float(config.max_dist), float(config.weight_floor), weights, category,
+                 node_vicinity, node_bearing, position, representative, node_of_bin)
+    return GraphBatch(weights=weights, valid=category != PADDING_CATEGORY, category=category,
+                      vicinity=node_vicinity, bearing=node_bearing, position=position,
                       representative=representative, node_of_bin=node_of_bin)
 
 

@@ -21,6 +21,7 @@ step 1 with step 0 and nothing is carried over from the previous episode.
 from dataclasses import dataclass
 import math
 
+import numba
 import numpy as np
 
 DEFAULT_ALPHA = 10.0
@@ -45,6 +46,25 @@ class RewardWeights:
                 raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
 
 
+@numba.njit(cache=True)
+def _intrinsic_reward(before, after, visible_before, visible_after, beta, primed,  # noqa
+                      out):
+    """Apply the four cases of section 3.2 element by element; 0 where not primed."""
+    for e in range(out.shape[0]):
+        reward = 0.0
+        if not primed[e]:
+            reward = 0.0
+        elif visible_before[e] and visible_after[e]:
+            reward = before[e] - after[e]
+        elif visible_before[e]:
+            reward = -beta
+        elif visible_after[e]:
+            reward = beta
+        # Graphs built by Algorithm 1 are connected, so R_eff is finite whenever the
+        # goal is visible; this guard keeps that promise for hand-made inputs too.
+        out[e] = reward if math.isfinite(reward) else 0.0
+
+
 def intrinsic_reward(resistance_before: np.ndarray, resistance_after: np.ndarray,
                      visible_before: np.ndarray, visible_after: np.ndarray,
                      beta: float = DEFAULT_BETA) -> np.ndarray:
@@ -52,18 +72,13 @@ def intrinsic_reward(resistance_before: np.ndarray, resistance_after: np.ndarray
 
     Resistances where the goal is not visible are ignored (they may be inf).
     """
-    visible_before = np.asarray(visible_before, dtype=bool)
-    visible_after = np.asarray(visible_after, dtype=bool)
-    kept = visible_before & visible_after
-    before = np.where(kept, resistance_before, 0.0)
-    after = np.where(kept, resistance_after, 0.0)
-    with np.errstate(invalid='ignore'):
-        change = before - after
-    reward = np.where(visible_before & ~visible_after, -beta, change)
-    reward = np.where(~visible_before & visible_after, beta, reward)
-    # Graphs built by Algorithm 1 are connected, so R_eff is finite whenever the
-    # goal is visible; this guard keeps that promise for hand-made inputs too.
-    return np.where(np.isfinite(reward), reward, 0.0)
+    before = np.ascontiguousarray(resistance_before, dtype=np.float64).reshape(-1)
+    out = np.empty(before.shape[0])
+    _intrinsic_reward(before, np.ascontiguousarray(resistance_after, dtype=np.float64).reshape(-1),
+                      np.asarray(visible_before, dtype=bool).reshape(-1),
+                      np.asarray(visible_after, dtype=bool).reshape(-1), float(beta),
+                      np.ones(out.shape[0], dtype=bool), out)
+    return out
 
 
 def total_reward(extrinsic: np.ndarray, intrinsic: np.ndarray,
@@ -107,11 +122,11 @@ class IntrinsicRewardTracker:
         if resistance.shape != (self.num_envs,) or visible.shape != (self.num_envs,):
             raise ValueError(f'expected arrays of shape ({self.num_envs},), got '
                              f'{resistance.shape} and {visible.shape}')
-        reward = intrinsic_reward(self._resistance, resistance, self._visible, visible,
-                                  self.beta)
+        reward = np.empty(self.num_envs)
         # An environment never primed has no previous graph: its first step is its start.
-        reward = np.where(self._primed, reward, 0.0)
-        self._resistance = resistance.copy()
-        self._visible = visible.copy()
+        _intrinsic_reward(self._resistance, resistance, self._visible, visible, self.beta,
+                          self._primed, reward)
+        self._resistance[:] = resistance
+        self._visible[:] = visible
         self._primed[:] = True
         return reward

@@ -184,7 +184,9 @@ def main(argv: list[str] | None = None) -> int:
                 dropped += 1
                 print(f'dropped scan {index}: {error}', file=sys.stderr)
                 continue
-            elapsed += time.perf_counter() - begin
+            if rows:
+                # The first scan also pays for compiling the kernels: leave it out.
+                elapsed += time.perf_counter() - begin
             invalid += sensed.invalid_count
             rows.append((resistance, intrinsic, kappa))
             if index % args.every == 0:
@@ -204,8 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f'R_eff median {np.median(resistance):.4f} (min {resistance.min():.4f}, max '
           f'{resistance.max():.4f}); cumulative r_int {intrinsic.sum():+.4f}; kappa median '
           f'{np.median(kappa):.4f}')
-    print(f'reward core: {1e6 * elapsed / len(rows):.0f} us per scan (scan -> vicinity -> graph '
-          f'-> R_eff, r_int, kappa)')
+    if len(rows) > 1:
+        print(f'reward core: {1e6 * elapsed / (len(rows) - 1):.0f} us per scan after the first '
+              '(scan -> vicinity -> graph -> R_eff, r_int, kappa)')
     return 0
 
 

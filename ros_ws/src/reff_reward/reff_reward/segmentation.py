@@ -12,12 +12,15 @@ Without it, one object straddling the scan's seam would become two nodes.
 
 :func:`segment_to_nodes` is the algorithm as written, one ring at a time.
 :func:`segment_labels` computes the same segmentation for any number of rings at
-once with array operations; the tests hold the two equal.
+once in compiled code (:mod:`reff_reward.graph_kernels`); the tests hold the two
+equal.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from reff_reward.graph_kernels import label_segments, VICINITY_OK
 
 DEFAULT_TAU = 0.1
 """The paper's LiDAR reading difference threshold (Table 1)."""
@@ -86,30 +89,17 @@ def segment_labels(readings: np.ndarray, tau: float = DEFAULT_TAU,
 
     Segments are numbered 0, 1, ... by the bin at which they start, in scan
     order; with ``wrap``, the bins before a ring's first start belong to its
-    last segment. Matches :func:`segment_to_nodes` ring by ring.
+    last segment. Matches :func:`segment_to_nodes` ring by ring, compiled.
 
     :param readings: vicinities of shape (..., B).
     :returns: int64 labels of the same shape.
     """
     tau = check_tau(tau)
     readings = np.asarray(readings, dtype=np.float64)
-    active = readings > 0.0
-    # starts[i]: bin i is lit and bin i-1 (cyclically) is unlit or too different.
-    starts = np.empty_like(active)
-    np.greater_equal(np.abs(readings[..., 1:] - readings[..., :-1]), tau, out=starts[..., 1:])
-    starts[..., 1:] |= ~active[..., :-1]
-    if wrap:
-        starts[..., 0] = ~active[..., -1] | (np.abs(readings[..., 0] - readings[..., -1]) >= tau)
-    else:
-        starts[..., 0] = True
-    starts &= active
-    labels = np.cumsum(starts, axis=-1)
-    if wrap:
-        count = labels[..., -1:]
-        # A ring lit all round with no break is one segment.
-        count = np.maximum(count, active.any(axis=-1, keepdims=True))
-        # Bins before a ring's first start close its last segment (the wrap join).
-        labels = np.where(labels == 0, count, labels)
-    labels -= 1
-    labels[~active] = -1
-    return labels
+    rings = np.ascontiguousarray(readings.reshape(1, -1, readings.shape[-1]))
+    labels = np.empty(rings.shape, dtype=np.int64)
+    counts = np.empty(rings.shape[:2], dtype=np.int64)
+    status, _ = label_segments(rings, tau, wrap, -1, labels, counts)
+    if status != VICINITY_OK:
+        raise ValueError('readings must be finite vicinities in [0, 1]')
+    return labels.reshape(readings.shape)
