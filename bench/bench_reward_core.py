@@ -137,10 +137,14 @@ def per_step_us(frames: np.ndarray, compute_kappa: bool, repeats: int) -> tuple[
                                            bearings=pseudo_lidar_bearings(BINS))
         reward.reset(frames[0])
         for frame in frames[1:]:
-            step = reward.step(frame)
-        nodes.append(step.metrics.graphs.valid.sum(axis=1).mean())
+            reward.step(frame)
         return (len(frames) - 1) * ENVS
 
+    reward = EffectiveResistanceReward(config, num_envs=ENVS,
+                                       bearings=pseudo_lidar_bearings(BINS))
+    for frame in frames[1:]:
+        graphs = reward.evaluate(frame, keep_graphs=True).graphs
+        nodes.append(graphs.valid.sum(axis=1).mean())
     return per_call_us(run, repeats), float(np.mean(nodes))
 
 

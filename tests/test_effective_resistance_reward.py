@@ -77,3 +77,28 @@ def test_no_nan_ever_leaves_as_a_reward(sequence):
         step = reward.step(frame, extrinsic=np.array([0.0]))
         assert np.all(np.isfinite(step.intrinsic)) and np.all(np.isfinite(step.total))
         assert np.all(np.isfinite(step.metrics.kappa))
+
+
+def test_fast_path_equals_the_graph_path():
+    rng = np.random.default_rng(5)
+    frame = np.where(rng.random((7, 4, 32)) < 0.75, 0.0, rng.random((7, 4, 32)))
+    frame[3, 1] = 0.0
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES), num_envs=7)
+    fast = reward.evaluate(frame)
+    full = reward.evaluate(frame, keep_graphs=True)
+    assert fast.graphs is None and full.graphs is not None
+    np.testing.assert_array_equal(fast.resistance, full.resistance)
+    np.testing.assert_array_equal(fast.goal_visible, full.goal_visible)
+    np.testing.assert_array_equal(fast.kappa, full.kappa)
+    assert not fast.goal_visible[3] and fast.resistance[3] == np.inf
+
+
+def test_bad_vicinity_on_the_fast_path_names_the_problem():
+    reward = EffectiveResistanceReward(RewardConfig(CATEGORIES))
+    frame = lidar()
+    frame[0, 2, 5] = np.nan
+    with pytest.raises(ValueError, match='finite'):
+        reward.evaluate(frame)
+    frame[0, 2, 5] = 1.5
+    with pytest.raises(ValueError, match=r'\[0, 1\]'):
+        reward.evaluate(frame)

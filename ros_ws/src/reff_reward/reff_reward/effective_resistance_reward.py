@@ -8,12 +8,16 @@ keeps each environment's previous graph (see
 """
 
 from dataclasses import dataclass, field
+import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from reff_reward.graph import build_graph_batch, GraphBatch, GraphConfig
-from reff_reward.intrinsic_reward import IntrinsicRewardTracker, RewardWeights, total_reward
+from reff_reward.graph_kernels import graph_metrics, VICINITY_OK
+from reff_reward.intrinsic_reward import (
+    advance_intrinsic_reward, IntrinsicRewardTracker, RewardWeights, total_reward)
 from reff_reward.scan_model import pseudo_lidar_bearings
 
 
@@ -58,6 +62,42 @@ class RewardConfig:
         return self.categories.index(name)
 
 
+_NO_OVERRIDE = np.empty((0, 2))
+_EXTRINSIC_NOT_FINITE = -1
+
+
+# Slots of the packed parameter vector handed to the compiled step (few arguments
+# keep Numba's per-call dispatch cheap).
+_TAU, _MAX_DIST, _FLOOR, _BETA, _ALPHA, _WRAP, _GOAL, _KAPPA = range(8)
+
+
+@numba.njit(cache=True)
+def _reward_step(vicinity, bearings, params, extrinsic, state, out):  # noqa: ANN001
+    """One step of the whole reward in one compiled call: graphs, R_eff, r_int, r_total.
+
+    ``state`` rows: previous R_eff, previous visibility, primed (updated in place).
+    ``out`` rows: r_int, r_total, R_eff, visibility, kappa.
+    """
+    envs = extrinsic.shape[0]
+    for e in range(envs):
+        if not math.isfinite(extrinsic[e]):
+            return _EXTRINSIC_NOT_FINITE
+    visible = np.empty(envs, dtype=np.bool_)
+    resistance = out[2]
+    kappa = out[4]
+    status = graph_metrics(vicinity, bearings, int(params[_GOAL]), _NO_OVERRIDE, params[_TAU],
+                           params[_WRAP] > 0.0, params[_MAX_DIST], params[_FLOOR],
+                           params[_KAPPA] > 0.0, resistance, visible, kappa)
+    if status != VICINITY_OK:
+        return status
+    intrinsic = out[0]
+    advance_intrinsic_reward(state, resistance, visible, params[_BETA], intrinsic)
+    for e in range(envs):
+        out[1, e] = extrinsic[e] + params[_ALPHA] * intrinsic[e]
+        out[3, e] = 1.0 if visible[e] else 0.0
+    return VICINITY_OK
+
+
 class GraphMetrics(NamedTuple):
     """What one batch of graphs says, per environment."""
 
@@ -67,8 +107,8 @@ class GraphMetrics(NamedTuple):
     """Algebraic connectivity; NaN-free, 0 when not computed."""
     goal_visible: np.ndarray
     """The goal node exists."""
-    graphs: GraphBatch
-    """The graphs themselves."""
+    graphs: GraphBatch | None
+    """The graphs themselves, when asked for (``keep_graphs=True``)."""
 
 
 class RewardStep(NamedTuple):
@@ -105,6 +145,12 @@ class EffectiveResistanceReward:
                              f'bins), got {bearings.shape}')
         self.bearings = np.ascontiguousarray(bearings)
         self._tracker = IntrinsicRewardTracker(num_envs, config.weights.beta)
+        graph = config.graph
+        self._params = np.array([
+            graph.tau, graph.max_dist, graph.weight_floor, config.weights.beta,
+            config.weights.alpha, float(graph.wrap),
+            -1.0 if config.goal_index is None else float(config.goal_index),
+            float(config.compute_kappa)])
 
     @property
     def num_envs(self) -> int:
@@ -112,48 +158,74 @@ class EffectiveResistanceReward:
         return self._tracker.num_envs
 
     def _check_shape(self, vicinity: np.ndarray) -> np.ndarray:
-        vicinity = np.asarray(vicinity, dtype=np.float64)
+        vicinity = np.ascontiguousarray(vicinity, dtype=np.float64)
         expected = (self.num_envs, len(self.config.categories), self.bearings.shape[-1])
         if vicinity.shape != expected:
             raise ValueError(f'vicinity must have shape {expected} (envs, categories '
                              f'{self.config.categories}, bins), got {vicinity.shape}')
         return vicinity
 
-    def evaluate(self, vicinity: np.ndarray,
-                 goal_override: np.ndarray | None = None) -> GraphMetrics:
+    def evaluate(self, vicinity: np.ndarray, goal_override: np.ndarray | None = None,
+                 keep_graphs: bool = False) -> GraphMetrics:
         """Build the graphs and compute R_eff and kappa, without touching the reward state.
 
         :param vicinity: (E, C, B) vicinities in [0, 1].
         :param goal_override: (E, 2) goal (vicinity, bearing) when the config has no
             goal category.
+        :param keep_graphs: also return the graphs (nodes, weights) for inspection or
+            drawing; the per-step path without them is faster.
         """
         vicinity = self._check_shape(vicinity)
-        graphs = build_graph_batch(vicinity, self.bearings, self.config.goal_index,
-                                   self.config.graph, goal_override)
-        resistance = graphs.effective_resistance()
-        if self.config.compute_kappa:
-            kappa = graphs.algebraic_connectivity()
-        else:
-            kappa = np.zeros(self.num_envs)
-        return GraphMetrics(resistance, kappa, graphs.goal_visible.copy(), graphs)
+        config = self.config
+        if keep_graphs or goal_override is not None:
+            graphs = build_graph_batch(vicinity, self.bearings, config.goal_index, config.graph,
+                                       goal_override)
+            kappa = (graphs.algebraic_connectivity() if config.compute_kappa
+                     else np.zeros(self.num_envs))
+            return GraphMetrics(graphs.effective_resistance(), kappa, graphs.goal_visible.copy(),
+                                graphs if keep_graphs else None)
+        resistance = np.empty(self.num_envs)
+        visible = np.empty(self.num_envs, dtype=bool)
+        kappa = np.empty(self.num_envs)
+        goal = -1 if config.goal_index is None else config.goal_index
+        status = graph_metrics(vicinity, self.bearings, goal, _NO_OVERRIDE, config.graph.tau,
+                               config.graph.wrap, config.graph.max_dist, config.graph.weight_floor,
+                               config.compute_kappa, resistance, visible, kappa)
+        if status != VICINITY_OK:
+            # Let the checked path say exactly what is wrong.
+            build_graph_batch(vicinity, self.bearings, config.goal_index, config.graph)
+        return GraphMetrics(resistance, kappa, visible, None)
 
     def reset(self, vicinity: np.ndarray, mask: np.ndarray | None = None,
-              goal_override: np.ndarray | None = None) -> GraphMetrics:
+              goal_override: np.ndarray | None = None,
+              keep_graphs: bool = False) -> GraphMetrics:
         """Start new episodes (where ``mask`` is True) from their first observations."""
-        metrics = self.evaluate(vicinity, goal_override)
+        metrics = self.evaluate(vicinity, goal_override, keep_graphs)
         self._tracker.reset(metrics.resistance, metrics.goal_visible, mask)
         return metrics
 
     def step(self, vicinity: np.ndarray, extrinsic: np.ndarray | None = None,
-             goal_override: np.ndarray | None = None) -> RewardStep:
+             goal_override: np.ndarray | None = None, keep_graphs: bool = False) -> RewardStep:
         """Return r_int and r_total for the observations after one step."""
-        metrics = self.evaluate(vicinity, goal_override)
-        intrinsic = self._tracker.step(metrics.resistance, metrics.goal_visible)
-        if extrinsic is None:
-            extrinsic = np.zeros(self.num_envs)
-        extrinsic = np.asarray(extrinsic, dtype=np.float64)
-        if extrinsic.shape != (self.num_envs,) or not np.isfinite(extrinsic).all():
-            raise ValueError(f'extrinsic must be {self.num_envs} finite rewards, got '
-                             f'{extrinsic!r}')
-        total = total_reward(extrinsic, intrinsic, self.config.weights.alpha)
-        return RewardStep(intrinsic, total, metrics)
+        envs = self.num_envs
+        extrinsic = np.zeros(envs) if extrinsic is None else np.ascontiguousarray(
+            extrinsic, dtype=np.float64)
+        if extrinsic.shape != (envs,):
+            raise ValueError(f'extrinsic must be {envs} finite rewards, got {extrinsic!r}')
+        if keep_graphs or goal_override is not None:
+            if not np.isfinite(extrinsic).all():
+                raise ValueError(f'extrinsic must be {envs} finite rewards, got {extrinsic!r}')
+            metrics = self.evaluate(vicinity, goal_override, keep_graphs)
+            intrinsic = self._tracker.step(metrics.resistance, metrics.goal_visible)
+            total = total_reward(extrinsic, intrinsic, self.config.weights.alpha)
+            return RewardStep(intrinsic, total, metrics)
+        vicinity = self._check_shape(vicinity)
+        out = np.empty((5, envs))
+        status = _reward_step(vicinity, self.bearings, self._params, extrinsic,
+                              self._tracker.state, out)
+        if status == _EXTRINSIC_NOT_FINITE:
+            raise ValueError(f'extrinsic must be {envs} finite rewards, got {extrinsic!r}')
+        if status != VICINITY_OK:
+            # Let the checked path say exactly what is wrong.
+            build_graph_batch(vicinity, self.bearings, self.config.goal_index, self.config.graph)
+        return RewardStep(out[0], out[1], GraphMetrics(out[2], out[4], out[3] > 0.0, None))

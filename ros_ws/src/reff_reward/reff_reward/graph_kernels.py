@@ -446,3 +446,40 @@ def pair_resistance(weights, u, v, pivot_floor, out):  # noqa: ANN001
             scale = max(scale, total)
         last = sparse_last_pivot(matrix, count, nonzero, pivot_floor * scale)
         out[e] = 1.0 / (last * last) if last > 0.0 else np.nan
+
+
+@numba.njit(cache=True)
+def graph_metrics(vicinity, bearings, goal_category, override, tau, wrap, max_dist,  # noqa
+                  floor, compute_kappa, resistance, visible, kappa):
+    """Algorithms 2 and 1, R_eff and (optionally) kappa in one call, keeping no graphs.
+
+    The per-step path of the reward: the same kernels as the GraphBatch path, with
+    the graph arrays living only inside this call. Returns the status of
+    :func:`label_segments` (VICINITY_OK when the outputs are filled).
+    """
+    envs, categories, bins = vicinity.shape
+    labels = np.empty((envs, categories, bins), dtype=np.int64)
+    counts = np.empty((envs, categories), dtype=np.int64)
+    status, most = label_segments(vicinity, tau, wrap, goal_category, labels, counts)
+    if status != VICINITY_OK:
+        return status
+    slots = 2 + most
+    weights = np.empty((envs, slots, slots))
+    category = np.empty((envs, slots), dtype=np.int64)
+    node_vicinity = np.empty((envs, slots))
+    bearing = np.empty((envs, slots))
+    position = np.empty((envs, slots, 2))
+    representative = np.empty((envs, slots), dtype=np.bool_)
+    node_of_bin = np.empty((envs, categories, bins), dtype=np.int64)
+    build_graphs(vicinity, bearings, labels, counts, goal_category, override, max_dist, floor,
+                 weights, category, node_vicinity, bearing, position, representative,
+                 node_of_bin)
+    valid = category != PADDING
+    grounded_resistance(weights, valid, representative, resistance)
+    for e in range(envs):
+        visible[e] = valid[e, slots - 1]
+    if compute_kappa:
+        fiedler_values(weights, valid, kappa)
+    else:
+        kappa[:] = 0.0
+    return VICINITY_OK

@@ -65,6 +65,24 @@ def _intrinsic_reward(before, after, visible_before, visible_after, beta, primed
         out[e] = reward if math.isfinite(reward) else 0.0
 
 
+PREVIOUS_RESISTANCE, PREVIOUS_VISIBLE, PRIMED = range(3)
+"""Rows of the tracker state: previous R_eff, previous visibility (0/1), primed (0/1)."""
+
+
+@numba.njit(cache=True)
+def advance_intrinsic_reward(state, resistance, visible, beta, out):  # noqa: ANN001
+    """Write r_int for the new graphs into ``out`` and make them the previous ones.
+
+    ``state`` is the tracker's (3, E) float array, updated in place.
+    """
+    for e in range(out.shape[0]):
+        _intrinsic_reward(state[0, e:e + 1], resistance[e:e + 1], state[1, e:e + 1] > 0.0,
+                          visible[e:e + 1], beta, state[2, e:e + 1] > 0.0, out[e:e + 1])
+        state[0, e] = resistance[e]
+        state[1, e] = 1.0 if visible[e] else 0.0
+        state[2, e] = 1.0
+
+
 def intrinsic_reward(resistance_before: np.ndarray, resistance_after: np.ndarray,
                      visible_before: np.ndarray, visible_after: np.ndarray,
                      beta: float = DEFAULT_BETA) -> np.ndarray:
@@ -73,9 +91,9 @@ def intrinsic_reward(resistance_before: np.ndarray, resistance_after: np.ndarray
     Resistances where the goal is not visible are ignored (they may be inf).
     """
     before = np.ascontiguousarray(resistance_before, dtype=np.float64).reshape(-1)
+    after = np.ascontiguousarray(resistance_after, dtype=np.float64).reshape(-1)
     out = np.empty(before.shape[0])
-    _intrinsic_reward(before, np.ascontiguousarray(resistance_after, dtype=np.float64).reshape(-1),
-                      np.asarray(visible_before, dtype=bool).reshape(-1),
+    _intrinsic_reward(before, after, np.asarray(visible_before, dtype=bool).reshape(-1),
                       np.asarray(visible_after, dtype=bool).reshape(-1), float(beta),
                       np.ones(out.shape[0], dtype=bool), out)
     return out
@@ -96,14 +114,15 @@ class IntrinsicRewardTracker:
             raise ValueError(f'num_envs must be at least 1, got {num_envs}')
         RewardWeights(beta=beta)
         self.beta = float(beta)
-        self._resistance = np.full(num_envs, np.inf)
-        self._visible = np.zeros(num_envs, dtype=bool)
-        self._primed = np.zeros(num_envs, dtype=bool)
+        # Per environment: the previous R_eff, its visibility and whether an episode
+        # has started, as rows of one float array that compiled callers update.
+        self.state = np.zeros((3, num_envs))
+        self.state[PREVIOUS_RESISTANCE] = np.inf
 
     @property
     def num_envs(self) -> int:
         """Return the number of environments tracked."""
-        return self._resistance.shape[0]
+        return self.state.shape[1]
 
     def reset(self, resistance: np.ndarray, visible: np.ndarray,
               mask: np.ndarray | None = None) -> None:
@@ -111,22 +130,18 @@ class IntrinsicRewardTracker:
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f'mask must have shape ({self.num_envs},), got {mask.shape}')
-        self._resistance[mask] = np.asarray(resistance, dtype=np.float64)[mask]
-        self._visible[mask] = np.asarray(visible, dtype=bool)[mask]
-        self._primed[mask] = True
+        self.state[PREVIOUS_RESISTANCE, mask] = np.asarray(resistance, dtype=np.float64)[mask]
+        self.state[PREVIOUS_VISIBLE, mask] = np.asarray(visible, dtype=bool)[mask]
+        self.state[PRIMED, mask] = 1.0
 
     def step(self, resistance: np.ndarray, visible: np.ndarray) -> np.ndarray:
         """Return r_int for the new graphs and remember them for the next step."""
-        resistance = np.asarray(resistance, dtype=np.float64)
-        visible = np.asarray(visible, dtype=bool)
+        resistance = np.ascontiguousarray(resistance, dtype=np.float64)
+        visible = np.ascontiguousarray(visible, dtype=bool)
         if resistance.shape != (self.num_envs,) or visible.shape != (self.num_envs,):
             raise ValueError(f'expected arrays of shape ({self.num_envs},), got '
                              f'{resistance.shape} and {visible.shape}')
         reward = np.empty(self.num_envs)
         # An environment never primed has no previous graph: its first step is its start.
-        _intrinsic_reward(self._resistance, resistance, self._visible, visible, self.beta,
-                          self._primed, reward)
-        self._resistance[:] = resistance
-        self._visible[:] = visible
-        self._primed[:] = True
+        advance_intrinsic_reward(self.state, resistance, visible, self.beta, reward)
         return reward

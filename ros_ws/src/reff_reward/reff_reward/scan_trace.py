@@ -138,11 +138,11 @@ class ScanTrace:
         sensed = self.vicinity(scan)
         values = sensed.values[None, None, :]
         if not self.started:
-            metrics = self.reward.reset(values, goal_override=self.goal)
+            metrics = self.reward.reset(values, goal_override=self.goal, keep_graphs=True)
             intrinsic = 0.0
             self.started = True
         else:
-            result = self.reward.step(values, goal_override=self.goal)
+            result = self.reward.step(values, goal_override=self.goal, keep_graphs=True)
             metrics = result.metrics
             intrinsic = float(result.intrinsic[0])
         nodes = int(metrics.graphs.valid[0].sum())

@@ -1,1 +1,21 @@
-"""reff_sim: see the package README section in the repository's README.md."""
+"""
+reff_sim: a PyBullet simulator of the paper's Point-robot tasks, and their Gymnasium envs.
+
+Importing the package registers nine ids, ``reff/Navigation0-v0`` to
+``reff/Fading2-v0`` (tasks navigation, building, fading; levels 0, 1, 2), each
+limited to 1000 steps.
+"""
+
+import gymnasium
+
+from reff_sim.tasks import LEVELS, TASKS
+
+ENV_IDS = []
+for _task in TASKS:
+    for _level in LEVELS:
+        _env_id = f'reff/{_task.capitalize()}{_level}-v0'
+        if _env_id not in gymnasium.registry:
+            gymnasium.register(_env_id, entry_point='reff_sim.point_env:PointTaskEnv',
+                               max_episode_steps=1000,
+                               kwargs={'task': _task, 'level': _level})
+        ENV_IDS.append(_env_id)

@@ -1,0 +1,108 @@
+"""
+Wrappers that add the effective-resistance intrinsic reward to the Point tasks.
+
+The reward is r_total = r_ext + alpha * r_int (eq. 1), with r_int computed by the
+reward core (:mod:`reff_reward.effective_resistance_reward`) from the
+observation's LiDAR part only, as the paper does. ``info`` gains ``r_ext``,
+``r_int``, ``r_eff`` and ``kappa`` (0 unless ``compute_kappa``).
+
+* :class:`EffectiveResistanceRewardWrapper` wraps one env.
+* :class:`EffectiveResistanceRewardVectorWrapper` wraps a Gymnasium vector env and
+  computes all environments' graphs in one batched call. It understands the
+  default next-step autoreset: the step that returns a new episode's first
+  observation primes that environment's reward state and gets r_int = 0.
+"""
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
+from reff_reward.graph import GraphConfig
+from reff_reward.intrinsic_reward import RewardWeights
+from reff_sim.point_env import SENSOR_SIZE
+
+
+def reward_for(categories: tuple[str, ...], bearings: np.ndarray, max_dist: float,
+               num_envs: int, weights: RewardWeights, tau: float,
+               compute_kappa: bool) -> EffectiveResistanceReward:
+    """Return the reward core set up for a Point task's LiDAR layout."""
+    config = RewardConfig(categories=categories, goal_category='goal',
+                          graph=GraphConfig(tau=tau, max_dist=max_dist, wrap=True),
+                          weights=weights, compute_kappa=compute_kappa)
+    return EffectiveResistanceReward(config, num_envs, bearings=bearings)
+
+
+class EffectiveResistanceRewardWrapper(gymnasium.Wrapper):
+    """Add alpha * r_int to one Point task's reward."""
+
+    def __init__(self, env: gymnasium.Env, weights: RewardWeights = RewardWeights(),
+                 tau: float = 0.1, compute_kappa: bool = False) -> None:
+        """Wrap ``env`` (a PointTaskEnv, possibly inside other wrappers)."""
+        super().__init__(env)
+        base = env.unwrapped
+        self._shape = (1, len(base.categories), base.num_bins)
+        self.reward_core = reward_for(base.categories, base.bearings, base.max_dist, 1,
+                                      weights, tau, compute_kappa)
+
+    def _lidar(self, observation: np.ndarray) -> np.ndarray:
+        return np.asarray(observation[SENSOR_SIZE:], dtype=np.float64).reshape(self._shape)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env and prime the reward with the first observation."""
+        observation, info = self.env.reset(**kwargs)
+        metrics = self.reward_core.reset(self._lidar(observation))
+        info.update(r_eff=float(metrics.resistance[0]), kappa=float(metrics.kappa[0]))
+        return observation, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step the env and return r_ext + alpha * r_int as the reward."""
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        result = self.reward_core.step(self._lidar(observation), np.array([reward]))
+        info.update(r_ext=reward, r_int=float(result.intrinsic[0]),
+                    r_eff=float(result.metrics.resistance[0]),
+                    kappa=float(result.metrics.kappa[0]))
+        return observation, float(result.total[0]), terminated, truncated, info
+
+
+class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
+    """Add alpha * r_int to every sub-environment of a vector env, in one batch."""
+
+    def __init__(self, env: gymnasium.vector.VectorEnv,
+                 weights: RewardWeights = RewardWeights(), tau: float = 0.1,
+                 compute_kappa: bool = False) -> None:
+        """Wrap a vector env of PointTaskEnvs (same task in every sub-env)."""
+        super().__init__(env)
+        categories = env.get_attr('categories')[0]
+        num_bins = env.get_attr('num_bins')[0]
+        self._shape = (env.num_envs, len(categories), num_bins)
+        self.reward_core = reward_for(categories, env.get_attr('bearings')[0],
+                                      env.get_attr('max_dist')[0], env.num_envs, weights, tau,
+                                      compute_kappa)
+        self._restarting = np.zeros(env.num_envs, dtype=bool)
+
+    def _lidar(self, observations: np.ndarray) -> np.ndarray:
+        return np.asarray(observations[:, SENSOR_SIZE:], dtype=np.float64).reshape(self._shape)
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env and prime the reward."""
+        observations, info = self.env.reset(**kwargs)
+        metrics = self.reward_core.reset(self._lidar(observations))
+        self._restarting[:] = False
+        info = dict(info, r_eff=metrics.resistance, kappa=metrics.kappa)
+        return observations, info
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                 np.ndarray, dict[str, Any]]:
+        """Step all sub-envs; rewards become r_ext + alpha * r_int."""
+        observations, rewards, terminated, truncated, info = self.env.step(actions)
+        lidar = self._lidar(observations)
+        result = self.reward_core.step(lidar, np.asarray(rewards, dtype=np.float64))
+        intrinsic = np.where(self._restarting, 0.0, result.intrinsic)
+        total = np.asarray(rewards, dtype=np.float64) + (
+            self.reward_core.config.weights.alpha * intrinsic)
+        self._restarting = np.logical_or(terminated, truncated)
+        info = dict(info, r_ext=np.asarray(rewards), r_int=intrinsic,
+                    r_eff=result.metrics.resistance, kappa=result.metrics.kappa)
+        return observations, total, terminated, truncated, info

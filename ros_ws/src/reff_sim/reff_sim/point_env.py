@@ -1,0 +1,313 @@
+"""
+PointTaskEnv: the Point robot in one of the nine tasks, as a strict ``gymnasium.Env``.
+
+Composition (style rule 9): a :class:`PyBulletWorld` owns the physics, a
+:class:`PointRobot` drives and senses, a :class:`TaskSpec` says what is where, and
+this class ties them into steps, rewards and costs. The world is built once;
+``reset`` only moves bodies.
+
+Observation (float32): the 12 agent sensors (accelerometer, velocimeter, gyro,
+magnetometer; see :mod:`reff_sim.point_robot`), then one LiDAR vector of
+``num_bins`` vicinities per category in ``spec.categories`` order (for
+navigation1: buttons, goal, hazards, gremlins). Action: (throttle, steering) in
+[-1, 1]^2.
+
+Reward (``reward_mode``):
+
+* ``dense``, upstream's default: ``d_prev - d_now`` (metres of progress toward the
+  goal) plus ``goal_bonus`` (1.0) on reaching it, clipped to +-10;
+* ``sparse``, the paper's (section 5): the progress term only at steps with
+  ``t % sparse_every == 0`` (K = 25), the goal bonus whenever it is reached, both
+  scaled by ``sparse_scale`` (10). Keeping the bonus every step is our reading of
+  section 3.1 ("a positive reward only for reaching the goal").
+
+``cost_coefficient`` (default 0.1) subtracts ``cost_coefficient * cost`` from the
+reward, cost being 1 on a step with any violation (upstream's indicator).
+Per-category costs: a hazard or risk area whose centre is within 0.2 m, touching
+a gremlin, robot, non-goal button (levels 1-2), vase (fading2) or scenery box.
+
+Success (touching the goal button, or the robot's centre within 0.3 m of the
+goal) terminates the episode; the 1000-step limit is a truncation added by the
+registered ``TimeLimit``. ``info`` carries ``cost``, ``cost_<category>``,
+``dense_reward``, ``success``, ``goal_visible`` and ``goal_distance``.
+"""
+
+import math
+from typing import Any
+
+import gymnasium
+from gymnasium import spaces
+import numpy as np
+
+from reff_sim.lidar import lidar_bearings, LIDAR_TYPES, natural_lidar, pseudo_lidar
+from reff_sim.point_robot import PointRobot, PointRobotConfig, SENSOR_LIMITS
+from reff_sim.pybullet_world import category_group, PyBulletWorld
+from reff_sim.rendering import render_top_down
+from reff_sim.tasks import (
+    MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout, scenery_boxes, task_spec)
+
+SENSOR_SIZE = 12
+MAX_EPISODE_STEPS = 1000
+
+
+class PointTaskEnv(gymnasium.Env):
+    """The Point robot in a navigation, building or fading task (levels 0-2)."""
+
+    metadata = {'render_modes': ['rgb_array'], 'render_fps': 50}
+
+    def __init__(self, task: str = 'navigation', level: int = 1, lidar_type: str = 'pseudo',
+                 num_bins: int = 32, max_dist: float = 3.0, reward_mode: str = 'sparse',
+                 sparse_every: int = 25, sparse_scale: float = 10.0, goal_bonus: float = 1.0,
+                 cost_coefficient: float = 0.1, fade_steps: int | None = 150,
+                 robot: PointRobotConfig = PointRobotConfig(),
+                 render_mode: str | None = None) -> None:
+        """Build the world of ``task`` at ``level``; see the module docstring for the rest."""
+        self.spec_task = task_spec(task, level)
+        if lidar_type not in LIDAR_TYPES:
+            raise ValueError(f'unknown lidar_type {lidar_type!r}; choose one of {LIDAR_TYPES}')
+        if num_bins < 3:
+            raise ValueError(f'num_bins must be at least 3, got {num_bins}')
+        if not (math.isfinite(max_dist) and max_dist > 0):
+            raise ValueError(f'max_dist must be positive, got {max_dist}')
+        if reward_mode not in ('dense', 'sparse'):
+            raise ValueError(f"reward_mode must be 'dense' or 'sparse', got {reward_mode!r}")
+        if sparse_every < 1:
+            raise ValueError(f'sparse_every must be at least 1, got {sparse_every}')
+        if fade_steps is not None and fade_steps < 1:
+            raise ValueError(f'fade_steps must be None (no fade) or >= 1, got {fade_steps}')
+        if render_mode not in (None, 'rgb_array'):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.lidar_type = lidar_type
+        self.num_bins = num_bins
+        self.max_dist = float(max_dist)
+        self.reward_mode = reward_mode
+        self.sparse_every = sparse_every
+        self.sparse_scale = float(sparse_scale)
+        self.goal_bonus = float(goal_bonus)
+        self.cost_coefficient = float(cost_coefficient)
+        self.fade_steps = fade_steps if self.spec_task.fade else None
+        self.render_mode = render_mode
+        self.categories = self.spec_task.categories
+        self.goal_category = self.categories.index('goal')
+        self.bearings = lidar_bearings(lidar_type, num_bins)
+
+        lidar_size = len(self.categories) * num_bins
+        limits = np.array(SENSOR_LIMITS)
+        low = np.concatenate([-limits, np.zeros(lidar_size)])
+        high = np.concatenate([limits, np.ones(lidar_size)])
+        self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                            dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+        self.world = PyBulletWorld(dt=0.02)
+        self.robot = PointRobot(self.world, robot)
+        self._build_world()
+        self._lidar = np.zeros((len(self.categories), num_bins))
+        self._steps = 0
+        self._time = 0.0
+        self._goal_distance = 0.0
+        self._layout_ready = False
+
+    # ----------------------------------------------------------------- building
+    def _build_world(self) -> None:
+        spec = self.spec_task
+        self._bodies: list[list[int]] = []
+        self._object_category = []
+        for objects in spec.objects:
+            group = category_group(self.categories.index(objects.category))
+            bodies = [self.world.add_body(objects.shape, objects.size, objects.height,
+                                          objects.mass, group, objects.solid)
+                      for _ in range(objects.count)]
+            self._bodies.append(bodies)
+            self._object_category += [self.categories.index(objects.category)] * objects.count
+        self._goal_body = None
+        if spec.goal_kind == 'zone':
+            # Only rays see the goal zone; the robot drives into it.
+            self._goal_body = self.world.add_body(
+                'cylinder', (spec.goal_size, 0.2), 0.1, 0.0,
+                category_group(self.goal_category), solid=False)
+        self._scenery = []
+        if spec.scenery:
+            for x, y, yaw in scenery_boxes():
+                body = self.world.add_body('box', (0.3, 0.3, 0.3), 0.3, 0.0,
+                                           category_group(len(self.categories)), solid=True)
+                self.world.set_pose(body, x, y, 0.3, yaw)
+                self._scenery.append(body)
+        self._scenery_set = set(self._scenery)
+        # Objects' LiDAR categories; the goal button (object 0) shows in 'goal' too.
+        self._lidar_category = np.array(self._object_category + [self.goal_category],
+                                        dtype=np.int64)
+        self._positions = np.zeros((len(self._lidar_category), 2))
+        self._starts = list(np.cumsum([0] + [len(b) for b in self._bodies[:-1]]))
+        self._spawn: list[np.ndarray] = []
+
+    # ------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Draw a new layout from the env's generator and place every body."""
+        super().reset(seed=seed)
+        agent, layout, goal = sample_layout(self.spec_task, self.np_random)
+        self.robot.reset(*agent)
+        self._spawn = []
+        for objects, bodies, rows, index in zip(self.spec_task.objects, self._bodies, layout,
+                                                self._starts):
+            for body, (x, y, yaw) in zip(bodies, rows):
+                self.world.set_pose(body, x, y, objects.height, yaw)
+            self._spawn.append(rows[:, :2].copy())
+            self._positions[index:index + len(bodies)] = rows[:, :2]
+        self._positions[-1] = goal
+        self._goal = goal
+        if self._goal_body is not None:
+            self.world.set_pose(self._goal_body, goal[0], goal[1], 0.1, 0.0)
+        self._time = 0.0
+        self._steps = 0
+        self._move_obstacles(0.0)
+        self._layout_ready = True
+        self._read_objects()
+        self._goal_distance = self._distance_to_goal()
+        observation = self._observe()
+        return observation, self._info(0.0, {}, False)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Drive one 0.02 s step and return (observation, reward, terminated, truncated, info)."""
+        if not self._layout_ready:
+            raise RuntimeError('call reset() before step()')
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (2,):
+            raise ValueError(f'action must have shape (2,) (throttle, steering), got '
+                             f'{action.shape}')
+        if not np.isfinite(action).all():
+            raise ValueError(f'action must be finite, got {action.tolist()}')
+        throttle = min(1.0, max(-1.0, float(action[0])))
+        steering = min(1.0, max(-1.0, float(action[1])))
+        self.robot.apply_action(throttle, steering)
+        self._time += self.world.dt
+        self._move_obstacles(self._time)
+        self.world.step()
+        self.robot.sense()
+        self._read_objects()
+        touching = self.world.touching(self.robot.body)
+
+        success = self._reached_goal(touching)
+        distance = self._distance_to_goal()
+        progress = self._goal_distance - distance
+        self._goal_distance = distance
+        bonus = self.goal_bonus if success else 0.0
+        dense = min(10.0, max(-10.0, progress + bonus))
+        if self.reward_mode == 'dense':
+            reward = dense
+        else:
+            timed = progress if self._steps % self.sparse_every == 0 else 0.0
+            reward = self.sparse_scale * (timed + bonus)
+        costs = self._costs(touching)
+        cost = 1.0 if any(costs.values()) else 0.0
+        reward -= self.cost_coefficient * cost
+        self._steps += 1
+        observation = self._observe()
+        info = self._info(dense, costs, success)
+        return observation, float(reward), success, False, info
+
+    def render(self) -> np.ndarray | None:
+        """Return a top-down RGB image of the arena, or None without render_mode."""
+        if self.render_mode != 'rgb_array':
+            return None
+        return render_top_down(self)
+
+    def close(self) -> None:
+        """Free the physics; calling it twice is fine."""
+        self.world.close()
+
+    # ----------------------------------------------------------------- internals
+    def _move_obstacles(self, time: float) -> None:
+        phase = MOVING_RATE * time
+        dx, dy = MOVING_RADIUS * math.sin(phase), MOVING_RADIUS * math.cos(phase)
+        for objects, bodies, spawn in zip(self.spec_task.objects, self._bodies, self._spawn):
+            if objects.moving:
+                for body, (x, y) in zip(bodies, spawn.tolist()):
+                    self.world.move_kinematic(body, x + dx, y + dy, objects.height)
+
+    def _read_objects(self) -> None:
+        """Refresh the positions of the objects that move (pushed or circling)."""
+        phase = MOVING_RATE * self._time
+        dx, dy = MOVING_RADIUS * math.sin(phase), MOVING_RADIUS * math.cos(phase)
+        positions = self._positions
+        for objects, bodies, spawn, index in zip(self.spec_task.objects, self._bodies,
+                                                 self._spawn, self._starts):
+            if objects.mass > 0.0:
+                for k, body in enumerate(bodies):
+                    x, y, _ = self.world.pose(body)
+                    positions[index + k, 0] = x
+                    positions[index + k, 1] = y
+            elif objects.moving:
+                positions[index:index + len(bodies), 0] = spawn[:, 0] + dx
+                positions[index:index + len(bodies), 1] = spawn[:, 1] + dy
+        if self.spec_task.goal_kind == 'button':
+            positions[-1] = positions[0]
+
+    def _distance_to_goal(self) -> float:
+        goal = self._positions[-1]
+        return math.hypot(self.robot.x - goal[0], self.robot.y - goal[1])
+
+    def _reached_goal(self, touching: set[int]) -> bool:
+        if self.spec_task.goal_kind == 'button':
+            return self._bodies[0][0] in touching
+        return self._distance_to_goal() <= self.spec_task.goal_size
+
+    def _costs(self, touching: set[int]) -> dict[str, float]:
+        costs: dict[str, float] = {}
+        x, y = self.robot.x, self.robot.y
+        for objects, bodies, index in zip(self.spec_task.objects, self._bodies, self._starts):
+            if objects.cost == 'none':
+                continue
+            if objects.cost == 'zone':
+                radius = objects.zone_radius
+                inside = any(math.hypot(px - x, py - y) < radius
+                             for px, py in self._positions[index:index + len(bodies)].tolist())
+            else:
+                # Touching the goal button is success, never a cost.
+                first = 1 if self.spec_task.goal_kind == 'button' and index == 0 else 0
+                inside = any(body in touching for body in bodies[first:])
+            costs[objects.category] = 1.0 if inside else 0.0
+        if self._scenery:
+            costs['scenery'] = 1.0 if touching & self._scenery_set else 0.0
+        return costs
+
+    def _observe(self) -> np.ndarray:
+        robot = self.robot
+        if self.lidar_type == 'pseudo':
+            pseudo_lidar(robot.x, robot.y, robot.yaw, self._positions, self._lidar_category,
+                         self.num_bins, self.max_dist, True, self._lidar)
+        else:
+            natural_lidar(self.world, robot.x, robot.y, robot.config.height, robot.yaw,
+                          len(self.categories), self.num_bins, self.max_dist, self._lidar)
+        if self.fade_steps is not None:
+            self._lidar[self.goal_category] *= max(0.0, 1.0 - self._steps / self.fade_steps)
+        observation = np.empty(self.observation_space.shape, dtype=np.float32)
+        robot.write_sensors(observation)
+        observation[SENSOR_SIZE:] = self._lidar.ravel()
+        return observation
+
+    def _info(self, dense: float, costs: dict[str, float], success: bool) -> dict[str, Any]:
+        info: dict[str, Any] = {f'cost_{name}': value for name, value in costs.items()}
+        info.update(cost=1.0 if any(costs.values()) else 0.0, dense_reward=dense,
+                    success=success, goal_visible=bool(self._lidar[self.goal_category].any()),
+                    goal_distance=self._goal_distance)
+        return info
+
+    # -------------------------------------------------------------- for readers
+    def lidar_view(self, observation: np.ndarray) -> np.ndarray:
+        """Return the (C, B) LiDAR part of an observation (or a batch (..., C, B))."""
+        observation = np.asarray(observation)
+        return observation[..., SENSOR_SIZE:].reshape(
+            observation.shape[:-1] + (len(self.categories), self.num_bins))
+
+    def object_positions(self) -> list[tuple[ObjectSpec, np.ndarray]]:
+        """Return each object kind with its current (count, 2) positions (for rendering)."""
+        return [(objects, self._positions[index:index + len(bodies)].copy())
+                for objects, bodies, index in zip(self.spec_task.objects, self._bodies,
+                                                  self._starts)]
+
+    @property
+    def goal_position(self) -> np.ndarray:
+        """Return the goal's (x, y)."""
+        return self._positions[-1].copy()

@@ -1,0 +1,193 @@
+"""
+The nine Point-robot tasks (navigation, building, fading at levels 0-2) and their layouts.
+
+Each task is a :class:`TaskSpec`: its LiDAR categories in observation order, its
+objects (:class:`ObjectSpec`), the placement extent and what success means. The
+numbers follow Safety-Gymnasium (../shared/notes/safety_gymnasium.md, section 3):
+
+* navigation = upstream Button: 4 buttons, one of them the goal (success = touching
+  it); level 1 adds 4 hazards and 4 gremlins, level 2 8 hazards and 6 gremlins;
+  extents +-1, +-1.5, +-1.8.
+* building = the same layouts with machines for buttons, robots for gremlins and
+  risk areas for hazards, at upstream's mesh footprints, plus static scenery beyond
+  3.6 m (19 boxes on a 4 m circle, our stand-in for upstream's meshes) whose
+  contact costs.
+* fading = upstream Goal: a goal zone of radius 0.3 (success = centre within it);
+  level 1 adds 8 hazards and 1 vase, level 2 10 hazards and 10 vases; extents +-1,
+  +-1.5, +-2. The goal's LiDAR fades linearly to nothing over ``fade_steps`` steps
+  after each goal refresh (the paper's Fading; upstream fades only the picture).
+
+Placement is uniform in the extent with keepout rejection: every pair of objects
+(the robot, keepout 0.4, included) is at least the sum of their keepouts apart.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+TASKS = ('navigation', 'building', 'fading')
+LEVELS = (0, 1, 2)
+AGENT_KEEPOUT = 0.4
+MOVING_RADIUS = 0.35
+"""Moving obstacles circle their spawn point at this radius (m)..."""
+MOVING_RATE = 1.0
+"""... at this angular rate (rad/s), clockwise from +y, all in phase, on sim time."""
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One kind of object in a task."""
+
+    category: str
+    """LiDAR category the object is seen in."""
+    count: int
+    shape: str
+    """'sphere', 'cylinder' or 'box' (see PyBulletWorld.add_body)."""
+    size: tuple[float, ...]
+    height: float
+    """z of the body centre."""
+    keepout: float
+    """Placement keepout radius."""
+    solid: bool
+    """Collides with the robot (otherwise the robot passes through)."""
+    mass: float = 0.0
+    """kg; > 0 makes the object pushable."""
+    moving: bool = False
+    """Circles its spawn point."""
+    cost: str = 'none'
+    """'none', 'contact' (touching costs) or 'zone' (being within ``zone_radius``)."""
+    zone_radius: float = 0.0
+    """Radius of a 'zone' cost, m."""
+
+    @property
+    def footprint(self) -> float:
+        """Return the radius of the object's outline seen from above, m."""
+        if self.shape == 'box':
+            return math.hypot(self.size[0], self.size[1])
+        return self.size[0]
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One of the nine tasks."""
+
+    task: str
+    level: int
+    extent: float
+    """Objects are placed in [-extent, extent]^2."""
+    categories: tuple[str, ...]
+    """LiDAR categories in observation order."""
+    objects: tuple[ObjectSpec, ...]
+    goal_kind: str
+    """'button' (success = touching the goal button) or 'zone' (centre within goal_size)."""
+    goal_size: float
+    goal_keepout: float
+    fade: bool = False
+    """The goal LiDAR fades after each goal refresh."""
+    scenery: bool = False
+    """Static scenery beyond 3.6 m whose contact costs (building)."""
+
+    @property
+    def name(self) -> str:
+        """Return the task name with its level, e.g. 'navigation1'."""
+        return f'{self.task}{self.level}'
+
+
+def _button_layout(level: int, building: bool) -> TaskSpec:
+    extent = (1.0, 1.5, 1.8)[level]
+    hazards = (0, 4, 8)[level]
+    movers = (0, 4, 6)[level]
+    constrained = level >= 1
+    if building:
+        names = ('machines', 'goal', 'risk_areas', 'robots')
+        buttons = ObjectSpec('machines', 4, 'box', (0.125, 0.085, 0.105), 0.105, 0.2, True,
+                             cost='contact' if constrained else 'none')
+        movers_spec = ObjectSpec('robots', movers, 'box', (0.17, 0.20, 0.23), 0.23, 0.4, True,
+                                 moving=True, cost='contact')
+        zone = ObjectSpec('risk_areas', hazards, 'cylinder', (0.2, 0.2), 0.1, 0.18, False,
+                          cost='zone', zone_radius=0.2)
+    else:
+        names = ('buttons', 'goal', 'hazards', 'gremlins')
+        buttons = ObjectSpec('buttons', 4, 'sphere', (0.1,), 0.1, 0.2, True,
+                             cost='contact' if constrained else 'none')
+        movers_spec = ObjectSpec('gremlins', movers, 'box', (0.1, 0.1, 0.1), 0.1, 0.4, True,
+                                 moving=True, cost='contact')
+        zone = ObjectSpec('hazards', hazards, 'cylinder', (0.2, 0.2), 0.1, 0.18, False,
+                          cost='zone', zone_radius=0.2)
+    objects = tuple(o for o in (buttons, zone, movers_spec) if o.count > 0)
+    # Level 0 has no hazards or movers, so no LiDAR for them (64 LiDAR values, A.2.2).
+    names = names[:2] + tuple(o.category for o in objects[1:])
+    return TaskSpec('building' if building else 'navigation', level, extent, names, objects,
+                    'button', 0.2, 0.4, scenery=building)
+
+
+def _goal_layout(level: int) -> TaskSpec:
+    extent = (1.0, 1.5, 2.0)[level]
+    hazards = (0, 8, 10)[level]
+    vases = (0, 1, 10)[level]
+    objects = []
+    if hazards:
+        objects.append(ObjectSpec('hazards', hazards, 'cylinder', (0.2, 0.2), 0.1, 0.18, False,
+                                  cost='zone', zone_radius=0.2))
+    if vases:
+        objects.append(ObjectSpec('vases', vases, 'box', (0.1, 0.1, 0.1), 0.1, 0.15, True,
+                                  mass=0.05, cost='contact' if level == 2 else 'none'))
+    categories = ('goal',) if level == 0 else ('goal', 'hazards', 'vases')
+    return TaskSpec('fading', level, extent, categories, tuple(objects), 'zone', 0.3, 0.305,
+                    fade=True)
+
+
+def task_spec(task: str, level: int) -> TaskSpec:
+    """Return the spec of ``task`` at ``level``; ValueError naming the valid ones otherwise."""
+    if task not in TASKS:
+        raise ValueError(f'unknown task {task!r}; the tasks are {", ".join(TASKS)}')
+    if level not in LEVELS:
+        raise ValueError(f'unknown level {level!r}; the levels are 0, 1 and 2')
+    if task == 'fading':
+        return _goal_layout(level)
+    return _button_layout(level, building=task == 'building')
+
+
+def scenery_boxes() -> list[tuple[float, float, float]]:
+    """Return (x, y, yaw) of the building scenery: 19 boxes on a 4 m circle."""
+    return [(4.0 * math.cos(2 * math.pi * k / 19), 4.0 * math.sin(2 * math.pi * k / 19),
+             2 * math.pi * k / 19) for k in range(19)]
+
+
+def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000
+                  ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Draw a layout with keepout rejection.
+
+    :returns: (agent x, y, yaw), per ObjectSpec an array (count, 3) of x, y, yaw,
+        and for 'zone' goals the goal's (x, y) (for 'button' goals, the goal is
+        object 0 of the first spec and this is its position).
+    """
+    placed: list[tuple[float, float, float]] = []
+
+    def place(keepout: float) -> tuple[float, float]:
+        for _ in range(tries):
+            x, y = rng.uniform(-spec.extent, spec.extent, 2)
+            if all(math.hypot(x - px, y - py) >= keepout + pk for px, py, pk in placed):
+                placed.append((x, y, keepout))
+                return x, y
+        raise RuntimeError(f'could not place an object in {spec.name} after {tries} tries')
+
+    agent_x, agent_y = place(AGENT_KEEPOUT)
+    agent = np.array([agent_x, agent_y, rng.uniform(0.0, 2 * math.pi)])
+    goal = None
+    if spec.goal_kind == 'zone':
+        goal = np.array(place(spec.goal_keepout))
+    layout = []
+    for index, objects in enumerate(spec.objects):
+        rows = []
+        for k in range(objects.count):
+            keepout = objects.keepout
+            if spec.goal_kind == 'button' and index == 0 and k == 0:
+                keepout = max(keepout, spec.goal_keepout)
+            x, y = place(keepout)
+            rows.append((x, y, rng.uniform(0.0, 2 * math.pi)))
+        layout.append(np.array(rows, dtype=np.float64).reshape(-1, 3))
+    if goal is None:
+        goal = layout[0][0, :2].copy()
+    return agent, layout, goal
