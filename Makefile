@@ -37,6 +37,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(VPY) bench/bench_reward_core.py
+	$(VPY) bench/bench_sim.py
 
 lint: $(STAMP)
 	$(VPY) -m flake8

@@ -26,7 +26,8 @@ import gymnasium
 import numpy as np
 
 import reff_sim  # noqa: F401  (registers the envs)
-from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardWrapper
+from reff_sim.intrinsic_reward_wrapper import (
+    EffectiveResistanceRewardVectorWrapper, EffectiveResistanceRewardWrapper)
 
 OURS = {'navigation1': 'reff/Navigation1-v0', 'navigation2': 'reff/Navigation2-v0',
         'fading1': 'reff/Fading1-v0'}
@@ -77,6 +78,22 @@ def measure(env_id: str, steps: int, wrapped: bool) -> dict[str, float]:
     return {'total': steps / total, 'step_only': steps / step_time}
 
 
+def measure_vector(env_id: str, steps: int, envs: int, wrapped: bool) -> float:
+    """Return env-steps/s of a SyncVectorEnv of ``envs`` copies, with autoresets."""
+    vector = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make(env_id)] * envs)
+    if wrapped:
+        vector = EffectiveResistanceRewardVectorWrapper(vector)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (steps, envs, 2)).astype(np.float32)
+    vector.reset(seed=0)
+    begin = time.perf_counter()
+    for action in actions:
+        vector.step(action)
+    elapsed = time.perf_counter() - begin
+    vector.close()
+    return steps * envs / elapsed
+
+
 def measure_peer(env_id: str, steps: int, python: Path) -> dict[str, float] | None:
     """Run the upstream env in its own interpreter; None when it is not installed."""
     if not python.is_file():
@@ -108,6 +125,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f'{"":<12} {"+ R_eff reward wrapper":<24} {wrapped["total"]:12.0f} '
               f'{wrapped["step_only"]:10.0f}   (wrapper costs '
               f'{100 * (plain["total"] / wrapped["total"] - 1):.1f}%)')
+    vector_steps = max(args.steps // 20, 50)
+    plain = measure_vector(OURS['navigation1'], vector_steps, 20, False)
+    wrapped = measure_vector(OURS['navigation1'], vector_steps, 20, True)
+    print(f'{"navigation1":<12} {"20 envs, SyncVectorEnv":<24} {plain:12.0f}')
+    print(f'{"":<12} {"+ vector R_eff wrapper":<24} {wrapped:12.0f} {"":>10}   (wrapper costs '
+          f'{100 * (plain / wrapped - 1):.1f}%, one batched reward call per step)')
     for name, peer_id in PEERS.items():
         peer = measure_peer(peer_id, args.steps, python)
         if peer is None:

@@ -72,7 +72,8 @@ _TAU, _MAX_DIST, _FLOOR, _BETA, _ALPHA, _WRAP, _GOAL, _KAPPA = range(8)
 
 
 @numba.njit(cache=True)
-def _reward_step(vicinity, bearings, params, extrinsic, state, out):  # noqa: ANN001
+def _reward_step(vicinity, cos_bearing, sin_bearing, params, extrinsic, state,  # noqa
+                 out):
     """One step of the whole reward in one compiled call: graphs, R_eff, r_int, r_total.
 
     ``state`` rows: previous R_eff, previous visibility, primed (updated in place).
@@ -85,9 +86,9 @@ def _reward_step(vicinity, bearings, params, extrinsic, state, out):  # noqa: AN
     visible = np.empty(envs, dtype=np.bool_)
     resistance = out[2]
     kappa = out[4]
-    status = graph_metrics(vicinity, bearings, int(params[_GOAL]), _NO_OVERRIDE, params[_TAU],
-                           params[_WRAP] > 0.0, params[_MAX_DIST], params[_FLOOR],
-                           params[_KAPPA] > 0.0, resistance, visible, kappa)
+    status = graph_metrics(vicinity, cos_bearing, sin_bearing, int(params[_GOAL]),
+                           _NO_OVERRIDE, params[_TAU], params[_WRAP] > 0.0, params[_MAX_DIST],
+                           params[_FLOOR], params[_KAPPA] > 0.0, resistance, visible, kappa)
     if status != VICINITY_OK:
         return status
     intrinsic = out[0]
@@ -144,7 +145,11 @@ class EffectiveResistanceReward:
             raise ValueError(f'bearings must have shape (bins,) or ({len(config.categories)}, '
                              f'bins), got {bearings.shape}')
         self.bearings = np.ascontiguousarray(bearings)
+        self._cos = np.cos(self.bearings)
+        self._sin = np.sin(self.bearings)
         self._tracker = IntrinsicRewardTracker(num_envs, config.weights.beta)
+        self._envs = num_envs
+        self._shape = (num_envs, len(config.categories), self.bearings.shape[-1])
         graph = config.graph
         self._params = np.array([
             graph.tau, graph.max_dist, graph.weight_floor, config.weights.beta,
@@ -155,13 +160,12 @@ class EffectiveResistanceReward:
     @property
     def num_envs(self) -> int:
         """Return the number of environments."""
-        return self._tracker.num_envs
+        return self._envs
 
     def _check_shape(self, vicinity: np.ndarray) -> np.ndarray:
         vicinity = np.ascontiguousarray(vicinity, dtype=np.float64)
-        expected = (self.num_envs, len(self.config.categories), self.bearings.shape[-1])
-        if vicinity.shape != expected:
-            raise ValueError(f'vicinity must have shape {expected} (envs, categories '
+        if vicinity.shape != self._shape:
+            raise ValueError(f'vicinity must have shape {self._shape} (envs, categories '
                              f'{self.config.categories}, bins), got {vicinity.shape}')
         return vicinity
 
@@ -188,8 +192,9 @@ class EffectiveResistanceReward:
         visible = np.empty(self.num_envs, dtype=bool)
         kappa = np.empty(self.num_envs)
         goal = -1 if config.goal_index is None else config.goal_index
-        status = graph_metrics(vicinity, self.bearings, goal, _NO_OVERRIDE, config.graph.tau,
-                               config.graph.wrap, config.graph.max_dist, config.graph.weight_floor,
+        graph = config.graph
+        status = graph_metrics(vicinity, self._cos, self._sin, goal, _NO_OVERRIDE, graph.tau,
+                               graph.wrap, graph.max_dist, graph.weight_floor,
                                config.compute_kappa, resistance, visible, kappa)
         if status != VICINITY_OK:
             # Let the checked path say exactly what is wrong.
@@ -207,7 +212,7 @@ class EffectiveResistanceReward:
     def step(self, vicinity: np.ndarray, extrinsic: np.ndarray | None = None,
              goal_override: np.ndarray | None = None, keep_graphs: bool = False) -> RewardStep:
         """Return r_int and r_total for the observations after one step."""
-        envs = self.num_envs
+        envs = self._envs
         extrinsic = np.zeros(envs) if extrinsic is None else np.ascontiguousarray(
             extrinsic, dtype=np.float64)
         if extrinsic.shape != (envs,):
@@ -221,7 +226,7 @@ class EffectiveResistanceReward:
             return RewardStep(intrinsic, total, metrics)
         vicinity = self._check_shape(vicinity)
         out = np.empty((5, envs))
-        status = _reward_step(vicinity, self.bearings, self._params, extrinsic,
+        status = _reward_step(vicinity, self._cos, self._sin, self._params, extrinsic,
                               self._tracker.state, out)
         if status == _EXTRINSIC_NOT_FINITE:
             raise ValueError(f'extrinsic must be {envs} finite rewards, got {extrinsic!r}')

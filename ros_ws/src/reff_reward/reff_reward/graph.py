@@ -234,7 +234,7 @@ def build_graph_batch(vicinity: np.ndarray, bearings: np.ndarray, goal_category:
     position = np.empty((envs, slots, 2))
     representative = np.empty((envs, slots), dtype=bool)
     node_of_bin = np.empty((envs, categories, bins), dtype=np.int64)
-    build_graphs(vicinity, bearings, labels, counts, goal, override,
+    build_graphs(vicinity, np.cos(bearings), np.sin(bearings), labels, counts, goal, override,
                  float(config.max_dist), float(config.weight_floor), weights, category,
                  node_vicinity, node_bearing, position, representative, node_of_bin)
     return GraphBatch(weights=weights, valid=category != PADDING_CATEGORY, category=category,

@@ -80,7 +80,7 @@ def label_segments(vicinity, tau, wrap, goal_category, labels, counts):  # noqa:
 
 
 @numba.njit(cache=True)
-def build_graphs(vicinity, bin_bearing, labels, counts, goal_category,  # noqa
+def build_graphs(vicinity, cos_bearing, sin_bearing, labels, counts, goal_category,  # noqa
                  override, max_dist, floor, weights, category, node_vicinity, bearing,
                  position, representative, node_of_bin):
     """Fill the padded graph arrays of every environment (Algorithm 1).
@@ -126,8 +126,8 @@ def build_graphs(vicinity, bin_bearing, labels, counts, goal_category,  # noqa
                 d = vicinity[e, c, i]
                 if d > node_vicinity[e, s]:
                     node_vicinity[e, s] = d
-                sum_x[s] += d * math.cos(bin_bearing[c, i])
-                sum_y[s] += d * math.sin(bin_bearing[c, i])
+                sum_x[s] += d * cos_bearing[c, i]
+                sum_y[s] += d * sin_bearing[c, i]
                 category[e, s] = c
         if override.shape[0] > 0 and override[e, 0] > 0.0:
             node_vicinity[e, goal_slot] = override[e, 0]
@@ -146,11 +146,16 @@ def build_graphs(vicinity, bin_bearing, labels, counts, goal_category,  # noqa
                 position[e, s, 0] = 0.0
                 position[e, s, 1] = 0.0
                 continue
-            angle = math.atan2(sum_y[s], sum_x[s])
+            bearing[e, s] = math.atan2(sum_y[s], sum_x[s])
             reach = max_dist * (1.0 - node_vicinity[e, s])
-            bearing[e, s] = angle
-            position[e, s, 0] = reach * math.cos(angle)
-            position[e, s, 1] = reach * math.sin(angle)
+            length = math.sqrt(sum_x[s] * sum_x[s] + sum_y[s] * sum_y[s])
+            if length > 0.0:
+                position[e, s, 0] = reach * sum_x[s] / length
+                position[e, s, 1] = reach * sum_y[s] / length
+            else:
+                # Readings that cancel out all round: the bearing is arbitrary, take 0.
+                position[e, s, 0] = reach
+                position[e, s, 1] = 0.0
         for a in range(slots):
             representative[e, a] = False
             for b in range(slots):
@@ -161,9 +166,9 @@ def build_graphs(vicinity, bin_bearing, labels, counts, goal_category,  # noqa
                 continue
             for a in range(first[c], first[c] + size[c]):
                 for b in range(a + 1, first[c] + size[c]):
-                    gap = math.hypot(position[e, a, 0] - position[e, b, 0],
-                                     position[e, a, 1] - position[e, b, 1])
-                    w = max(1.0 - gap / max_dist, floor)
+                    dx = position[e, a, 0] - position[e, b, 0]
+                    dy = position[e, a, 1] - position[e, b, 1]
+                    w = max(1.0 - math.sqrt(dx * dx + dy * dy) / max_dist, floor)
                     weights[e, a, b] = w
                     weights[e, b, a] = w
                     degree[a] += w
@@ -188,9 +193,9 @@ def build_graphs(vicinity, bin_bearing, labels, counts, goal_category,  # noqa
             representative[e, a] = True
             for j in range(i + 1, count):
                 b = reps[j]
-                gap = math.hypot(position[e, a, 0] - position[e, b, 0],
-                                 position[e, a, 1] - position[e, b, 1])
-                w = max(1.0 - gap / max_dist, floor)
+                dx = position[e, a, 0] - position[e, b, 0]
+                dy = position[e, a, 1] - position[e, b, 1]
+                w = max(1.0 - math.sqrt(dx * dx + dy * dy) / max_dist, floor)
                 weights[e, a, b] = w
                 weights[e, b, a] = w
         # The agent joined to every node with the node's vicinity.
@@ -449,8 +454,8 @@ def pair_resistance(weights, u, v, pivot_floor, out):  # noqa: ANN001
 
 
 @numba.njit(cache=True)
-def graph_metrics(vicinity, bearings, goal_category, override, tau, wrap, max_dist,  # noqa
-                  floor, compute_kappa, resistance, visible, kappa):
+def graph_metrics(vicinity, cos_bearing, sin_bearing, goal_category, override, tau,  # noqa
+                  wrap, max_dist, floor, compute_kappa, resistance, visible, kappa):
     """Algorithms 2 and 1, R_eff and (optionally) kappa in one call, keeping no graphs.
 
     The per-step path of the reward: the same kernels as the GraphBatch path, with
@@ -471,9 +476,9 @@ def graph_metrics(vicinity, bearings, goal_category, override, tau, wrap, max_di
     position = np.empty((envs, slots, 2))
     representative = np.empty((envs, slots), dtype=np.bool_)
     node_of_bin = np.empty((envs, categories, bins), dtype=np.int64)
-    build_graphs(vicinity, bearings, labels, counts, goal_category, override, max_dist, floor,
-                 weights, category, node_vicinity, bearing, position, representative,
-                 node_of_bin)
+    build_graphs(vicinity, cos_bearing, sin_bearing, labels, counts, goal_category, override,
+                 max_dist, floor, weights, category, node_vicinity, bearing, position,
+                 representative, node_of_bin)
     valid = category != PADDING
     grounded_resistance(weights, valid, representative, resistance)
     for e in range(envs):
