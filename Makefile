@@ -38,6 +38,7 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(VPY) bench/bench_reward_core.py
 	$(VPY) bench/bench_sim.py
+	$(VPY) bench/bench_nodes.py
 
 lint: $(STAMP)
 	$(VPY) -m flake8

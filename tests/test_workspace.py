@@ -2,8 +2,10 @@
 
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ElementTree
 
 import pytest
@@ -73,3 +75,35 @@ def test_installed_executable_is_where_ros2_run_looks(colcon_install):
         [sys.executable, '-c', 'import reff_reward; print(reff_reward.__file__)'],
         env=env, capture_output=True, text=True, timeout=60)
     assert where.stdout.strip().startswith(str(site))
+
+
+def installed_env(install: Path) -> dict[str, str]:
+    """Return an environment that uses only the colcon install's packages."""
+    sites = [str(next((install / p / 'lib').glob('python3*/site-packages'))) for p in PACKAGES]
+    return dict(os.environ, PYTHONPATH=os.pathsep.join(sites),
+                AMENT_PREFIX_PATH=os.pathsep.join(str(install / p) for p in PACKAGES))
+
+
+@pytest.mark.parametrize('package, executable, banner', [
+    ('reff_sim', 'sim_node', 'navigation1 seed 0'),
+    ('reff_reward', 'reward_node', None),
+])
+def test_installed_nodes_start_and_stop_cleanly(colcon_install, package, executable, banner):
+    path = colcon_install / package / 'lib' / package / executable
+    process = subprocess.Popen([str(path)], env=installed_env(colcon_install),
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(6.0)
+    assert process.poll() is None, process.communicate()[0]
+    process.send_signal(signal.SIGINT)
+    output, _ = process.communicate(timeout=30)
+    assert process.returncode == 0, output
+    if banner:
+        assert banner in output
+
+
+def test_installed_stack_runs_and_stops(colcon_install):
+    path = colcon_install / 'reff_policy' / 'lib' / 'reff_policy' / 'reff_stack'
+    result = subprocess.run([str(path), '--duration', '8'], env=installed_env(colcon_install),
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in result.stdout

@@ -22,7 +22,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-
+            'policy_node = reff_policy.policy_node:main',
+            'reff_stack = reff_policy.stack:main',
         ],
     },
 )

@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'scan_trace = reff_reward.scan_trace:main',
+            'reward_node = reff_reward.reward_node:main',
         ],
     },
 )

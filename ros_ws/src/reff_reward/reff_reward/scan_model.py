@@ -18,8 +18,10 @@ scan frame (REP 103: counter-clockwise from +x).
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 import math
 
+import numba
 import numpy as np
 
 FULL_CIRCLE = 2.0 * math.pi
@@ -84,7 +86,7 @@ def ranges_to_vicinity(
     :param max_dist: distance at which the vicinity reaches 0; ``range_max`` if None.
     :returns: (vicinities, invalid_count, beyond_range_count).
     """
-    ranges = np.asarray(ranges, dtype=np.float64)
+    ranges = np.ascontiguousarray(ranges, dtype=np.float64)
     if not (math.isfinite(range_min) and range_min >= 0.0):
         raise ValueError(f'range_min must be finite and >= 0, got {range_min!r}')
     if not (math.isfinite(range_max) and range_max > range_min):
@@ -95,16 +97,42 @@ def ranges_to_vicinity(
         max_dist = range_max
     if not (math.isfinite(max_dist) and max_dist > 0.0):
         raise ValueError(f'max_dist must be a positive finite number, got {max_dist!r}')
-    nan = np.isnan(ranges)
-    finite = np.isfinite(ranges)
-    too_short = finite & (ranges < range_min)
-    beyond = finite & (ranges > range_max)
-    usable = finite & ~too_short & ~beyond
-    values = np.zeros(ranges.shape, dtype=np.float64)
-    values[usable] = vicinity_from_distance(ranges[usable], max_dist)
-    values[ranges == -np.inf] = 1.0
-    invalid_count = int(np.count_nonzero(nan) + np.count_nonzero(too_short))
-    return values, invalid_count, int(np.count_nonzero(beyond))
+    values = np.empty(ranges.shape)
+    invalid, beyond = _map_ranges(ranges.reshape(-1), float(range_min), float(range_max),
+                                  float(max_dist), values.reshape(-1))
+    return values, int(invalid), int(beyond)
+
+
+@numba.njit(cache=True)
+def _map_ranges(ranges, range_min, range_max, max_dist, out):  # noqa: ANN001
+    """Apply the REP 117 map of the module docstring; return (invalid, beyond) counts."""
+    invalid = 0
+    beyond = 0
+    for i in range(ranges.shape[0]):
+        r = ranges[i]
+        if math.isnan(r):
+            invalid += 1
+            out[i] = 0.0
+        elif r == np.inf:
+            out[i] = 0.0
+        elif r == -np.inf:
+            out[i] = 1.0
+        elif r < range_min:
+            invalid += 1
+            out[i] = 0.0
+        elif r > range_max:
+            beyond += 1
+            out[i] = 0.0
+        else:
+            out[i] = min(1.0, max(0.0, 1.0 - r / max_dist))
+    return invalid, beyond
+
+
+@lru_cache(maxsize=64)
+def _beam_bearings(count: int, angle_min: float, angle_increment: float) -> np.ndarray:
+    bearings = angle_min + angle_increment * np.arange(count, dtype=np.float64)
+    bearings.flags.writeable = False
+    return bearings
 
 
 def max_pool_bins(values: np.ndarray, bearings: np.ndarray, num_bins: int,
@@ -161,7 +189,7 @@ def scan_to_vicinity(
         raise ValueError(
             f'{ranges.size} beams {angle_increment} rad apart span more than a full circle')
     values, invalid, beyond = ranges_to_vicinity(ranges, range_min, range_max, max_dist)
-    bearings = angle_min + angle_increment * np.arange(ranges.size, dtype=np.float64)
+    bearings = _beam_bearings(ranges.size, float(angle_min), float(angle_increment))
     full = is_full_circle(ranges.size, angle_increment)
     if num_bins is not None and num_bins != ranges.size:
         values, bearings = max_pool_bins(values, bearings, num_bins, full)

@@ -1,0 +1,130 @@
+"""
+reff_stack: bring up sim_node, reward_node and policy_node as separate processes.
+
+There is no ``ros2 launch`` on PyPI, so this command starts the three node
+executables with their parameters, forwards their output with a prefix, and on
+Ctrl-C (or after ``--duration`` seconds) sends each SIGINT, waits for a clean
+exit and only then escalates. DDS discovery stays on loopback unless
+ROS_AUTOMATIC_DISCOVERY_RANGE is already set.
+
+Without ``--checkpoint`` it writes a randomly initialised policy of the task's
+observation layout (useful to check the plumbing; see the PPO commands for
+trained ones).
+"""
+
+import argparse
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from reff_policy.actor_critic import ActorCritic
+from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_sim.tasks import task_spec
+
+
+def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[str]]:
+    """Return the command line of each node."""
+    spec = task_spec(args.task, args.level)
+    lockstep = 'true' if args.lockstep else 'false'
+    categories = '[' + ','.join(f"'{c}'" for c in spec.categories) + ']'
+
+    def command(module: str, parameters: dict[str, str]) -> list[str]:
+        line = [sys.executable, '-m', module, '--ros-args']
+        for key, value in parameters.items():
+            line += ['-p', f'{key}:={value}']
+        return line
+
+    return {
+        'sim_node': command('reff_sim.sim_node', {
+            'task': args.task, 'level': str(args.level), 'seed': str(args.seed),
+            'rate': str(args.rate), 'lockstep': lockstep}),
+        'reward_node': command('reff_reward.reward_node', {
+            'categories': categories, 'use_step_records': 'true', 'reliable': lockstep,
+            'max_dist': '3.0'}),
+        'policy_node': command('reff_policy.policy_node', {
+            'checkpoint': str(checkpoint), 'reliable': lockstep}),
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser."""
+    parser = argparse.ArgumentParser(
+        prog='reff_stack', description=__doc__.strip().splitlines()[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--task', default='navigation',
+                        choices=['navigation', 'building', 'fading'])
+    parser.add_argument('--level', type=int, default=1, choices=[0, 1, 2])
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--rate', type=float, default=50.0, help='sim steps per second')
+    parser.add_argument('--lockstep', action='store_true',
+                        help='advance one step per policy command (no samples lost)')
+    parser.add_argument('--checkpoint', type=Path, default=None,
+                        help='policy checkpoint; a random policy if omitted')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='stop after this many seconds (default: run until Ctrl-C)')
+    return parser
+
+
+def _forward(name: str, stream: object) -> None:
+    for line in iter(stream.readline, ''):
+        print(f'[{name}] {line}', end='', flush=True)
+
+
+def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[str, int]:
+    """SIGINT every process, wait up to ``grace`` seconds, then terminate; return exit codes."""
+    for process in processes.values():
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    codes = {}
+    for name, process in processes.items():
+        try:
+            codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            process.terminate()
+            codes[name] = process.wait(timeout=5.0)
+    return codes
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the stack until Ctrl-C or the duration passes; return non-zero if a node failed."""
+    args = build_parser().parse_args(argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    with tempfile.TemporaryDirectory(prefix='reff_stack_') as scratch:
+        checkpoint = args.checkpoint
+        if checkpoint is None:
+            spec = task_spec(args.task, args.level)
+            layout = ObservationLayout(spec.name, spec.categories, 32)
+            checkpoint = Path(scratch) / 'random_policy.pt'
+            save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
+                            {'note': 'randomly initialised'})
+        processes = {}
+        for name, command in node_commands(args, checkpoint).items():
+            processes[name] = subprocess.Popen(command, stdout=subprocess.PIPE,
+                                               stderr=subprocess.STDOUT, text=True)
+            threading.Thread(target=_forward, args=(name, processes[name].stdout),
+                             daemon=True).start()
+        failed = None
+        try:
+            begin = time.monotonic()
+            while args.duration is None or time.monotonic() - begin < args.duration:
+                failed = next((n for n, p in processes.items() if p.poll() is not None), None)
+                if failed:
+                    print(f'reff_stack: {failed} exited with {processes[failed].returncode}',
+                          file=sys.stderr)
+                    break
+                time.sleep(0.1)
+        except KeyboardInterrupt:
+            pass
+        codes = stop(processes)
+    print('reff_stack: stopped ' + ', '.join(f'{n} ({c})' for n, c in codes.items()))
+    return 1 if failed or any(code not in (0, -signal.SIGINT) for code in codes.values()) else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""
+Every conversion between ROS messages and NumPy in the stack (style rule 1).
+
+Nodes call these and nothing else to turn messages into arrays and back, so the
+conversions are unit-tested in one place (including dtypes). Importing this
+module imports message packages, not rclpy.
+"""
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Vector3
+import numpy as np
+from sensor_msgs.msg import LaserScan
+
+from reff_reward.scan_model import distance_from_vicinity, FULL_CIRCLE
+
+
+def time_to_ns(stamp: Time) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_time(nanoseconds: int) -> Time:
+    """Return integer nanoseconds as a builtin_interfaces/Time."""
+    return Time(sec=int(nanoseconds // 1_000_000_000), nanosec=int(nanoseconds % 1_000_000_000))
+
+
+def vicinity_to_scan(vicinity: np.ndarray, angle_min: float, max_dist: float, stamp: Time,
+                     frame_id: str, scan_time: float) -> LaserScan:
+    """Return a full-circle LaserScan whose ranges give back ``vicinity``.
+
+    A bin with vicinity v > 0 reads ``max_dist * (1 - v)`` metres; an empty bin
+    reads +inf (REP 117: no return within range).
+    """
+    vicinity = np.asarray(vicinity, dtype=np.float64)
+    count = vicinity.shape[0]
+    ranges = np.where(vicinity > 0.0, distance_from_vicinity(vicinity, max_dist), np.inf)
+    increment = FULL_CIRCLE / count
+    scan = LaserScan()
+    scan.header.stamp = stamp
+    scan.header.frame_id = frame_id
+    scan.angle_min = float(angle_min)
+    scan.angle_increment = float(increment)
+    scan.angle_max = float(angle_min + (count - 1) * increment)
+    scan.time_increment = 0.0
+    scan.scan_time = float(scan_time)
+    scan.range_min = 0.0
+    scan.range_max = float(max_dist)
+    scan.ranges = ranges.astype(np.float32)
+    return scan
+
+
+def scan_ranges(scan: LaserScan) -> np.ndarray:
+    """Return a LaserScan's ranges as float64."""
+    return np.asarray(scan.ranges, dtype=np.float64)
+
+
+def scan_problem(scan: LaserScan, max_beams: int) -> str | None:
+    """Return why a LaserScan cannot be used, or None when it is well formed.
+
+    Bad readings inside a good scan (NaN, negative, out of range) are not a
+    problem here: the scan model counts them and treats them as no return.
+    """
+    beams = len(scan.ranges)
+    if beams == 0:
+        return 'empty ranges'
+    if beams > max_beams:
+        return f'{beams} beams, more than the {max_beams} allowed'
+    increment = scan.angle_increment
+    if not math.isfinite(increment) or increment <= 0.0:
+        return f'angle_increment {increment} is not a positive finite number'
+    if not math.isfinite(scan.angle_min):
+        return f'angle_min {scan.angle_min} is not finite'
+    if beams * increment > FULL_CIRCLE + 0.5 * increment + 1e-6:
+        return f'{beams} beams {increment} rad apart span more than a full circle'
+    if not (math.isfinite(scan.range_max) and scan.range_max > 0.0):
+        return f'range_max {scan.range_max} is not a positive finite number'
+    if not (math.isfinite(scan.range_min) and 0.0 <= scan.range_min < scan.range_max):
+        return f'range_min {scan.range_min} is not in [0, range_max)'
+    return None
+
+
+def vector3_array(vector: Vector3) -> np.ndarray:
+    """Return a geometry_msgs/Vector3 as a float64 array."""
+    return np.array([vector.x, vector.y, vector.z], dtype=np.float64)
+
+
+def array_vector3(values: np.ndarray) -> Vector3:
+    """Return three floats as a geometry_msgs/Vector3."""
+    return Vector3(x=float(values[0]), y=float(values[1]), z=float(values[2]))
+
+
+def point_polar(point: Point) -> tuple[float, float]:
+    """Return (distance, bearing) of a point in its frame's x-y plane."""
+    return math.hypot(point.x, point.y), math.atan2(point.y, point.x)

@@ -1,0 +1,403 @@
+"""
+reward_node: the effective-resistance reward on LaserScan topics, simulated or real.
+
+Subscribes ``scan/<category>`` (sensor_msgs/LaserScan, sensor-data QoS) for each
+name in ``categories``, groups the scans of one observation by stamp (waiting at
+most ``sync_timeout`` seconds; incomplete sets are dropped and counted), runs the
+reward core and publishes, stamped like the scans they came from:
+
+| topic | type | |
+|---|---|---|
+| ``reff/r_eff`` | std_msgs/Float64 | R_eff(agent, goal); +inf while the goal is not seen |
+| ``reff/r_int`` | std_msgs/Float64 | r_int of section 3.2 |
+| ``reff/kappa`` | std_msgs/Float64 | algebraic connectivity |
+| ``reff/goal_visible`` | std_msgs/Bool | |
+| ``reff/reward`` | geometry_msgs/Vector3Stamped | x = R_eff, y = r_int, z = kappa, scan stamp |
+| ``reff/graph`` | visualization_msgs/MarkerArray | the graph, at most ``graph_rate`` Hz |
+| ``/diagnostics`` | diagnostic_msgs/DiagnosticArray | received, dropped, invalid, with reasons |
+
+For a real robot, set ``categories`` to one name (e.g. ``['obstacles']``, topic
+``scan/obstacles``, remappable) and ``goal_category`` to ``''``: the goal then
+comes from ``goal_point`` (geometry_msgs/PointStamped in the scan frame). With
+``use_step_records`` (the stack sets it) the node also waits for the simulator's
+``reff/step`` record of each stamp, which says where episodes start.
+
+Malformed scans (empty, too many beams, bad angles or ranges, stamps going
+backwards, beam counts differing across categories) are dropped with a reason in
+``/diagnostics``; the node keeps running and never publishes a NaN.
+"""
+
+from collections import Counter
+from dataclasses import dataclass
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
+import numpy as np
+from rcl_interfaces.msg import (
+    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Bool, ColorRGBA, Float64
+from visualization_msgs.msg import Marker, MarkerArray
+
+from reff_reward import qos
+from reff_reward.conversions import (
+    ns_to_time, point_polar, scan_problem, scan_ranges, time_to_ns)
+from reff_reward.discovery import localhost_by_default
+from reff_reward.effective_resistance_reward import (
+    EffectiveResistanceReward, GraphMetrics, RewardConfig)
+from reff_reward.graph import GraphConfig, LidarGraph
+from reff_reward.intrinsic_reward import RewardWeights
+from reff_reward.scan_model import scan_to_vicinity, vicinity_from_distance
+
+RUNTIME_PARAMETERS = ('tau', 'alpha', 'beta')
+"""Parameters applied while running (they rebuild the reward and restart r_int)."""
+
+
+@dataclass(frozen=True)
+class RewardNodeConfig:
+    """The reward node's parameters."""
+
+    categories: tuple[str, ...]
+    goal_category: str
+    tau: float
+    alpha: float
+    beta: float
+    max_dist: float
+    num_bins: int
+    sync_timeout: float
+    max_beams: int
+    use_step_records: bool
+    reliable: bool
+    compute_kappa: bool
+    publish_graph: bool
+    graph_rate: float
+
+
+class RewardNode(Node):
+    """The reward core behind LaserScan subscriptions."""
+
+    def __init__(self, **kwargs: object) -> None:
+        """Declare parameters, then subscriptions, publishers and timers."""
+        super().__init__('reward_node', **kwargs)
+        self.config = self._declare_parameters()
+        config = self.config
+        scan_qos = qos.LOCKSTEP if config.reliable else qos.SENSOR
+        self._scan_subscriptions = [
+            self.create_subscription(LaserScan, f'scan/{name}',
+                                     lambda message, c=c: self._scan_callback(c, message),
+                                     scan_qos)
+            for c, name in enumerate(config.categories)]
+        self._goal_subscription = self.create_subscription(
+            PointStamped, 'goal_point', self._goal_callback, qos.RELIABLE)
+        self._step_subscription = None
+        if config.use_step_records:
+            self._step_subscription = self.create_subscription(
+                DiagnosticArray, 'reff/step', self._step_callback,
+                qos.LOCKSTEP if config.reliable else qos.RELIABLE)
+        output_qos = qos.LOCKSTEP if config.reliable else qos.RELIABLE
+        self._r_eff_publisher = self.create_publisher(Float64, 'reff/r_eff', output_qos)
+        self._r_int_publisher = self.create_publisher(Float64, 'reff/r_int', output_qos)
+        self._kappa_publisher = self.create_publisher(Float64, 'reff/kappa', output_qos)
+        self._visible_publisher = self.create_publisher(Bool, 'reff/goal_visible', output_qos)
+        self._stamped_publisher = self.create_publisher(Vector3Stamped, 'reff/reward',
+                                                        output_qos)
+        self._graph_publisher = self.create_publisher(MarkerArray, 'reff/graph', qos.RELIABLE)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                            qos.RELIABLE)
+        self._pending: dict[int, dict] = {}
+        self._records: dict[int, bool] = {}
+        self._last_stamp = [-1] * len(config.categories)
+        self._goal_point: tuple[Point, str] | None = None
+        self._reward: EffectiveResistanceReward | None = None
+        self._geometry: tuple | None = None
+        self.counts: Counter = Counter()
+        self.reasons: Counter = Counter()
+        self.compute_seconds = 0.0
+        self._next_graph = 0.0
+        self.add_on_set_parameters_callback(self._parameters_callback)
+        self._warm_up()
+        self._prune_timer = self.create_timer(0.05, self._prune_callback)
+        self._diagnostics_timer = self.create_timer(1.0, self._diagnostics_callback)
+
+    def _declare_parameters(self) -> RewardNodeConfig:
+        def read_only(text: str, **extra: object) -> ParameterDescriptor:
+            return ParameterDescriptor(description=text, read_only=True, **extra)
+
+        positive = [FloatingPointRange(from_value=1e-6, to_value=1e6)]
+        specs = [
+            ('categories', ['buttons', 'goal', 'hazards', 'gremlins'],
+             read_only('LiDAR categories; each is read from scan/<category>')),
+            ('goal_category', 'goal', read_only(
+                "the category holding the goal; '' to take the goal from goal_point")),
+            ('tau', 0.1, ParameterDescriptor(
+                description="Algorithm 2's threshold (applied at runtime)",
+                floating_point_range=positive)),
+            ('alpha', 10.0, ParameterDescriptor(
+                description='weight of r_int in r_total (applied at runtime)',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)])),
+            ('beta', 5.0, ParameterDescriptor(
+                description='goal loss penalty / recovery bonus (applied at runtime)',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)])),
+            ('max_dist', 0.0, read_only(
+                "distance (m) where a vicinity reaches 0; 0 uses each scan's range_max",
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e4)])),
+            ('num_bins', 0, read_only('max-pool each scan into this many bins; 0 keeps all',
+                                      integer_range=[IntegerRange(from_value=0,
+                                                                  to_value=100000, step=1)])),
+            ('sync_timeout', 0.5, read_only(
+                'seconds to wait for all scans (and the step record) of one stamp',
+                floating_point_range=positive)),
+            ('max_beams', 10000, read_only('scans with more beams are dropped', integer_range=[
+                IntegerRange(from_value=1, to_value=10_000_000, step=1)])),
+            ('use_step_records', False, read_only(
+                "wait for the simulator's reff/step record of each stamp (episode starts)")),
+            ('reliable', False, read_only('reliable deep queues (lockstep runs)')),
+            ('compute_kappa', True, read_only('compute the algebraic connectivity')),
+            ('publish_graph', True, read_only('publish the graph as a MarkerArray')),
+            ('graph_rate', 5.0, read_only(
+                'most graph MarkerArrays per second (building them costs more than the reward)',
+                floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1000.0)])),
+        ]
+        values = {name: self.declare_parameter(name, default, descriptor).value
+                  for name, default, descriptor in specs}
+        values['categories'] = tuple(values['categories'])
+        config = RewardNodeConfig(**values)
+        self._reward_config(config)  # raises ValueError on a bad combination
+        return config
+
+    def _warm_up(self) -> None:
+        """Load the compiled kernels now, so the first scan is not slow (or timed)."""
+        probe = EffectiveResistanceReward(self._reward_config(self.config), 1, num_bins=8)
+        empty = np.zeros((1, len(self.config.categories), 8))
+        override = None if self.config.goal_category else np.zeros((1, 2))
+        probe.reset(empty, goal_override=override, keep_graphs=True)
+        probe.step(empty, goal_override=override)
+        probe.step(empty, goal_override=override, keep_graphs=True)
+        scan_to_vicinity(np.ones(4), 0.0, 0.1, 0.0, 2.0, 1.0)
+
+    def _reward_config(self, config: RewardNodeConfig, max_dist: float = 1.0) -> RewardConfig:
+        return RewardConfig(
+            categories=config.categories, goal_category=config.goal_category or None,
+            graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=False),
+            weights=RewardWeights(alpha=config.alpha, beta=config.beta),
+            compute_kappa=config.compute_kappa)
+
+    # ---------------------------------------------------------------- callbacks
+    def _parameters_callback(self, parameters: list) -> SetParametersResult:
+        changes = {}
+        for parameter in parameters:
+            if parameter.name not in RUNTIME_PARAMETERS:
+                continue
+            changes[parameter.name] = float(parameter.value)
+        if not changes:
+            return SetParametersResult(successful=True)
+        values = dict(self.config.__dict__, **changes)
+        try:
+            candidate = RewardNodeConfig(**values)
+            self._reward_config(candidate)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.config = candidate
+        # The next observation starts a fresh r_int history under the new values.
+        self._reward = None
+        self._geometry = None
+        self.get_logger().info(f'applied {changes}; r_int restarts from the next scan')
+        return SetParametersResult(successful=True)
+
+    def _goal_callback(self, message: PointStamped) -> None:
+        if not (math.isfinite(message.point.x) and math.isfinite(message.point.y)):
+            self._count_invalid('goal_point not finite')
+            return
+        self._goal_point = (message.point, message.header.frame_id)
+
+    def _step_callback(self, message: DiagnosticArray) -> None:
+        start = any(pair.key == 'episode_start' and pair.value == 'True'
+                    for status in message.status for pair in status.values)
+        stamp = time_to_ns(message.header.stamp)
+        self._records[stamp] = start
+        self._try_process(stamp)
+
+    def _scan_callback(self, category: int, message: LaserScan) -> None:
+        self.counts['received'] += 1
+        problem = scan_problem(message, self.config.max_beams)
+        stamp = time_to_ns(message.header.stamp)
+        if problem is None and stamp <= self._last_stamp[category]:
+            problem = 'stamp went backwards or repeated'
+        if problem is not None:
+            self._count_invalid(problem)
+            return
+        self._last_stamp[category] = stamp
+        entry = self._pending.setdefault(stamp, {'arrived': time.monotonic(), 'scans': {}})
+        entry['scans'][category] = message
+        self._try_process(stamp)
+
+    def _prune_callback(self) -> None:
+        now = time.monotonic()
+        for stamp in [s for s, e in self._pending.items()
+                      if now - e['arrived'] > self.config.sync_timeout]:
+            del self._pending[stamp]
+            self._records.pop(stamp, None)
+            self.counts['dropped'] += 1
+            self.reasons['incomplete set of scans'] += 1
+        oldest = min(self._pending, default=None)
+        for stamp in [s for s in self._records if oldest is None or s < oldest]:
+            if stamp < max(self._last_stamp):
+                del self._records[stamp]
+
+    def _diagnostics_callback(self) -> None:
+        message = DiagnosticArray()
+        message.header.stamp = self.get_clock().now().to_msg()
+        level = DiagnosticStatus.WARN if self.reasons else DiagnosticStatus.OK
+        status = DiagnosticStatus(name='reward_node: inputs', level=level,
+                                  hardware_id=self.get_name(),
+                                  message=', '.join(f'{k}: {v}' for k, v in
+                                                    self.reasons.most_common(3)) or 'ok')
+        values = dict(self.counts)
+        if self.counts['processed']:
+            values['compute_us_mean'] = round(
+                1e6 * self.compute_seconds / self.counts['processed'], 1)
+        values.update({f'reason: {k}': v for k, v in self.reasons.items()})
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        message.status = [status]
+        self._diagnostics_publisher.publish(message)
+
+    # ---------------------------------------------------------------- processing
+    def _count_invalid(self, reason: str) -> None:
+        self.counts['invalid'] += 1
+        self.reasons[reason] += 1
+        if self.reasons[reason] == 1:
+            self.get_logger().warning(f'dropped input: {reason}')
+
+    def _try_process(self, stamp: int) -> None:
+        entry = self._pending.get(stamp)
+        if entry is None or len(entry['scans']) < len(self.config.categories):
+            return
+        if self.config.use_step_records and stamp not in self._records:
+            return
+        del self._pending[stamp]
+        start = self._records.pop(stamp, False)
+        # Older incomplete sets can never complete now: drop them.
+        for older in [s for s in self._pending if s < stamp]:
+            del self._pending[older]
+            self.counts['dropped'] += 1
+            self.reasons['incomplete set of scans'] += 1
+        begin = time.perf_counter()
+        try:
+            result = self._evaluate(entry['scans'], start)
+        except ValueError as error:
+            self._count_invalid(str(error))
+            return
+        self.compute_seconds += time.perf_counter() - begin
+        self.counts['processed'] += 1
+        self._publish(stamp, entry['scans'][0].header.frame_id, *result)
+
+    def _evaluate(self, scans: dict, start: bool) -> tuple[GraphMetrics, float]:
+        config = self.config
+        ordered = [scans[c] for c in range(len(config.categories))]
+        geometry = {(len(s.ranges), s.angle_min, s.angle_increment) for s in ordered}
+        if len(geometry) != 1:
+            raise ValueError('scans of one stamp differ in beam count or angles')
+        first = ordered[0]
+        max_dist = config.max_dist or first.range_max
+        sensed = [scan_to_vicinity(scan_ranges(s), s.angle_min, s.angle_increment, s.range_min,
+                                   s.range_max, max_dist, config.num_bins or None)
+                  for s in ordered]
+        self.counts['invalid_readings'] += sum(s.invalid_count for s in sensed)
+        key = (geometry.pop(), max_dist)
+        if self._reward is None or key != self._geometry:
+            reward_config = RewardConfig(
+                categories=config.categories, goal_category=config.goal_category or None,
+                graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=sensed[0].full_circle),
+                weights=RewardWeights(alpha=config.alpha, beta=config.beta),
+                compute_kappa=config.compute_kappa)
+            self._reward = EffectiveResistanceReward(reward_config, 1,
+                                                     bearings=sensed[0].bearings)
+            self._geometry = key
+            start = True
+        vicinity = np.stack([s.values for s in sensed])[None]
+        override = None
+        if not config.goal_category:
+            override = np.zeros((1, 2))
+            if self._goal_point is not None and self._goal_point[1] in ('', first.header.frame_id):
+                distance, bearing = point_polar(self._goal_point[0])
+                override[0] = (float(vicinity_from_distance(distance, max_dist)), bearing)
+        keep = config.publish_graph and time.monotonic() >= self._next_graph
+        if keep:
+            self._next_graph = time.monotonic() + 1.0 / config.graph_rate
+        if start:
+            metrics = self._reward.reset(vicinity, goal_override=override, keep_graphs=keep)
+            intrinsic = 0.0
+        else:
+            step = self._reward.step(vicinity, goal_override=override, keep_graphs=keep)
+            metrics, intrinsic = step.metrics, float(step.intrinsic[0])
+        return metrics, intrinsic
+
+    def _publish(self, stamp: int, frame_id: str, metrics: GraphMetrics,
+                 intrinsic: float) -> None:
+        resistance = float(metrics.resistance[0])
+        kappa = float(metrics.kappa[0])
+        if not math.isfinite(intrinsic) or math.isnan(resistance) or not math.isfinite(kappa):
+            self._count_invalid('non-finite result withheld')
+            return
+        self._r_eff_publisher.publish(Float64(data=resistance))
+        self._r_int_publisher.publish(Float64(data=intrinsic))
+        self._kappa_publisher.publish(Float64(data=kappa))
+        self._visible_publisher.publish(Bool(data=bool(metrics.goal_visible[0])))
+        stamped = Vector3Stamped()
+        stamped.header.stamp = ns_to_time(stamp)
+        stamped.header.frame_id = frame_id
+        stamped.vector.x, stamped.vector.y, stamped.vector.z = resistance, intrinsic, kappa
+        self._stamped_publisher.publish(stamped)
+        if metrics.graphs is not None:
+            self._graph_publisher.publish(graph_markers(metrics.graphs.graph(0), stamped.header))
+
+
+PALETTE = [(0.9, 0.6, 0.1), (0.2, 0.7, 0.3), (0.3, 0.45, 0.9), (0.6, 0.25, 0.7),
+           (0.2, 0.7, 0.7), (0.5, 0.5, 0.5)]
+
+
+def graph_markers(graph: LidarGraph, header: object) -> MarkerArray:
+    """Return the graph as RViz/Foxglove markers: node spheres and weighted edge lines."""
+    nodes = Marker(header=header, ns='reff_nodes', id=0, type=Marker.SPHERE_LIST,
+                   action=Marker.ADD)
+    nodes.scale.x = nodes.scale.y = nodes.scale.z = 0.12
+    nodes.pose.orientation.w = 1.0
+    for (x, y), category in zip(graph.position.tolist(), graph.categories.tolist()):
+        nodes.points.append(Point(x=x, y=y, z=0.0))
+        r, g, b = (0.85, 0.15, 0.15) if category < 0 else PALETTE[category % len(PALETTE)]
+        nodes.colors.append(ColorRGBA(r=r, g=g, b=b, a=1.0))
+    edges = Marker(header=header, ns='reff_edges', id=1, type=Marker.LINE_LIST,
+                   action=Marker.ADD)
+    edges.scale.x = 0.01
+    edges.pose.orientation.w = 1.0
+    for i, j, weight in graph.edges():
+        for k in (i, j):
+            x, y = graph.position[k]
+            edges.points.append(Point(x=float(x), y=float(y), z=0.0))
+            edges.colors.append(ColorRGBA(r=0.2, g=0.2, b=0.2, a=float(0.2 + 0.8 * weight)))
+    return MarkerArray(markers=[nodes, edges])
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the reward node until Ctrl-C."""
+    localhost_by_default()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RewardNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,293 @@
+"""
+sim_node: the PyBullet Point-robot simulator on ROS 2 topics.
+
+Publishes, every step, with one shared stamp (simulated time):
+
+| topic | type | QoS |
+|---|---|---|
+| ``scan/<category>`` | sensor_msgs/LaserScan, one per LiDAR category | sensor data |
+| ``imu/data_raw`` | sensor_msgs/Imu (no orientation) | sensor data |
+| ``imu/mag`` | sensor_msgs/MagneticField | sensor data |
+| ``odom`` | nav_msgs/Odometry (odom -> base frame) | sensor data |
+| ``reff/step`` | diagnostic_msgs/DiagnosticArray, one status of key/values | reliable |
+| ``reff/episode`` | the same, once per finished episode | reliable |
+| ``/clock`` | rosgraph_msgs/Clock | reliable |
+
+``reff/step`` carries what evaluation needs: episode, step, r_ext, dense_reward,
+cost, success, terminated, truncated, episode_start, goal_distance, goal_visible,
+x, y, yaw. In ``lockstep`` mode every stream is reliable with deep queues and the
+simulation advances exactly one step per ``cmd_vel`` message; otherwise a timer
+steps it at ``rate`` Hz with the latest command. ``cmd_vel``
+(geometry_msgs/Twist): linear.x in m/s, angular.z in rad/s, mapped to the
+action by the robot's top speed and yaw rate. The ``reset`` service
+(std_srvs/Trigger) starts a new episode.
+"""
+
+from dataclasses import dataclass
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, LaserScan, MagneticField
+from std_srvs.srv import Trigger
+
+from reff_reward import qos
+from reff_reward.conversions import array_vector3, ns_to_time, vicinity_to_scan
+from reff_reward.discovery import localhost_by_default
+from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
+from reff_sim.tasks import LEVELS, TASKS
+
+MAGNETIC_TESLA_PER_UNIT = 1e-4
+"""The simulated magnetometer's field of 0.5 units is published as 50 microtesla."""
+SENSOR_VARIANCE = 1e-6
+"""Nominal variance of the noise-free simulated IMU (REP 145: 0 would mean unknown)."""
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """The sim node's parameters, read once at start."""
+
+    task: str
+    level: int
+    seed: int
+    rate: float
+    lidar_type: str
+    num_bins: int
+    max_dist: float
+    reward_mode: str
+    lockstep: bool
+    max_episode_steps: int
+    base_frame_id: str
+    scan_frame_id: str
+    imu_frame_id: str
+    odom_frame_id: str
+
+
+def _descriptor(text: str, **ranges: object) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, read_only=True, **ranges)
+
+
+class SimNode(Node):
+    """The simulator: steps a PointTaskEnv and publishes its sensors."""
+
+    def __init__(self, **kwargs: object) -> None:
+        """Declare parameters, build the env, then publishers, subscriptions and timers."""
+        super().__init__('sim_node', **kwargs)
+        self.config = self._declare_parameters()
+        config = self.config
+        self.env = PointTaskEnv(config.task, config.level, lidar_type=config.lidar_type,
+                                num_bins=config.num_bins, max_dist=config.max_dist,
+                                reward_mode=config.reward_mode)
+        sensor_qos = qos.LOCKSTEP if config.lockstep else qos.SENSOR
+        record_qos = qos.LOCKSTEP if config.lockstep else qos.RELIABLE
+        self._scan_publishers = [
+            self.create_publisher(LaserScan, f'scan/{category}', sensor_qos)
+            for category in self.env.categories]
+        self._imu_publisher = self.create_publisher(Imu, 'imu/data_raw', sensor_qos)
+        self._mag_publisher = self.create_publisher(MagneticField, 'imu/mag', sensor_qos)
+        self._odom_publisher = self.create_publisher(Odometry, 'odom', sensor_qos)
+        self._step_publisher = self.create_publisher(DiagnosticArray, 'reff/step', record_qos)
+        self._episode_publisher = self.create_publisher(DiagnosticArray, 'reff/episode',
+                                                        record_qos)
+        self._clock_publisher = self.create_publisher(Clock, '/clock', qos.RELIABLE)
+        self._cmd_subscription = self.create_subscription(
+            Twist, 'cmd_vel', self._cmd_vel_callback, record_qos)
+        self._reset_service = self.create_service(Trigger, 'reset', self._reset_callback)
+        self._action = np.zeros(2, dtype=np.float32)
+        self._sim_ns = 0
+        self._episode = -1
+        self._start_episode(seed=config.seed)
+        self._timer = (None if config.lockstep
+                       else self.create_timer(1.0 / config.rate, self._timer_callback))
+        self.get_logger().info(
+            f'{config.task}{config.level} seed {config.seed}, '
+            f'{"lockstep" if config.lockstep else f"{config.rate:g} Hz"}, categories '
+            f'{", ".join(self.env.categories)}')
+
+    def _declare_parameters(self) -> SimNodeConfig:
+        values = {}
+        specs = [
+            ('task', 'navigation', _descriptor(f'task: one of {", ".join(TASKS)}')),
+            ('level', 1, _descriptor('difficulty level 0-2', integer_range=[
+                IntegerRange(from_value=min(LEVELS), to_value=max(LEVELS), step=1)])),
+            ('seed', 0, _descriptor('seed of the first episode; later ones continue its stream')),
+            ('rate', 50.0, _descriptor('steps per second of wall time when not in lockstep',
+                                       floating_point_range=[FloatingPointRange(
+                                           from_value=0.1, to_value=10000.0)])),
+            ('lidar_type', 'pseudo', _descriptor("'pseudo' (upstream formula) or 'natural'")),
+            ('num_bins', 32, _descriptor('LiDAR bins per category', integer_range=[
+                IntegerRange(from_value=3, to_value=1024, step=1)])),
+            ('max_dist', 3.0, _descriptor('LiDAR range in metres', floating_point_range=[
+                FloatingPointRange(from_value=0.1, to_value=100.0)])),
+            ('reward_mode', 'sparse', _descriptor("extrinsic reward: 'sparse' or 'dense'")),
+            ('lockstep', False, _descriptor('advance exactly one step per cmd_vel message')),
+            ('max_episode_steps', MAX_EPISODE_STEPS, _descriptor(
+                'time limit (truncation) in steps', integer_range=[
+                    IntegerRange(from_value=1, to_value=1_000_000, step=1)])),
+            ('base_frame_id', 'base_link', _descriptor('frame of the robot body')),
+            ('scan_frame_id', 'base_scan', _descriptor('frame of the LiDAR scans')),
+            ('imu_frame_id', 'imu_link', _descriptor('frame of the IMU')),
+            ('odom_frame_id', 'odom', _descriptor('odometry frame')),
+        ]
+        for name, default, descriptor in specs:
+            values[name] = self.declare_parameter(name, default, descriptor).value
+        if values['task'] not in TASKS:
+            raise ValueError(f'task must be one of {", ".join(TASKS)}, got {values["task"]!r}')
+        return SimNodeConfig(**values)
+
+    # ---------------------------------------------------------------- callbacks
+    def _cmd_vel_callback(self, message: Twist) -> None:
+        robot = self.env.robot.config
+        throttle = message.linear.x / robot.max_speed
+        steering = message.angular.z / robot.max_yaw_rate
+        if not (math.isfinite(throttle) and math.isfinite(steering)):
+            self.get_logger().warning('dropped a cmd_vel with a non-finite velocity')
+            return
+        self._action = np.clip(np.array([throttle, steering], dtype=np.float32), -1.0, 1.0)
+        if self.config.lockstep:
+            self._advance()
+
+    def _timer_callback(self) -> None:
+        self._advance()
+
+    def _reset_callback(self, request: Trigger.Request, response: Trigger.Response
+                        ) -> Trigger.Response:
+        self._start_episode(seed=None)
+        response.success = True
+        response.message = f'episode {self._episode} started'
+        return response
+
+    # ------------------------------------------------------------------ stepping
+    def _start_episode(self, seed: int | None) -> None:
+        observation, info = self.env.reset(seed=seed)
+        self._episode += 1
+        self._steps = 0
+        self._return = 0.0
+        self._cost = 0.0
+        self._publish(observation, info, reward=0.0, terminated=False, truncated=False,
+                      start=True)
+
+    def _advance(self) -> None:
+        observation, reward, terminated, _, info = self.env.step(self._action)
+        self._steps += 1
+        self._return += reward
+        self._cost += info['cost']
+        truncated = not terminated and self._steps >= self.config.max_episode_steps
+        self._publish(observation, info, reward, terminated, truncated, start=False)
+        if terminated or truncated:
+            self._publish_episode(info['success'])
+            self._start_episode(seed=None)
+
+    def _publish(self, observation: np.ndarray, info: dict, reward: float, terminated: bool,
+                 truncated: bool, start: bool) -> None:
+        # Every message of a step shares one stamp, one tick of simulated time later
+        # than the previous one (a reset takes a tick too, so stamps never repeat).
+        self._sim_ns += int(round(self.env.world.dt * 1e9))
+        stamp = ns_to_time(self._sim_ns)
+        config = self.config
+        self._clock_publisher.publish(Clock(clock=stamp))
+        lidar = self.env.lidar_view(observation)
+        angle_min = float(self.env.bearings[0])
+        for publisher, vicinity in zip(self._scan_publishers, lidar):
+            publisher.publish(vicinity_to_scan(vicinity, angle_min, config.max_dist, stamp,
+                                               config.scan_frame_id, self.env.world.dt))
+        sensors = observation[:SENSOR_SIZE].astype(np.float64)
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = config.imu_frame_id
+        imu.orientation_covariance[0] = -1.0  # REP 145: orientation not provided
+        imu.linear_acceleration = array_vector3(sensors[0:3])
+        imu.angular_velocity = array_vector3(sensors[6:9])
+        for k in (0, 4, 8):
+            imu.linear_acceleration_covariance[k] = SENSOR_VARIANCE
+            imu.angular_velocity_covariance[k] = SENSOR_VARIANCE
+        self._imu_publisher.publish(imu)
+        magnetic = MagneticField()
+        magnetic.header.stamp = stamp
+        magnetic.header.frame_id = config.imu_frame_id
+        magnetic.magnetic_field = array_vector3(sensors[9:12] * MAGNETIC_TESLA_PER_UNIT)
+        self._mag_publisher.publish(magnetic)
+        robot = self.env.robot
+        odometry = Odometry()
+        odometry.header.stamp = stamp
+        odometry.header.frame_id = config.odom_frame_id
+        odometry.child_frame_id = config.base_frame_id
+        odometry.pose.pose.position.x = robot.x
+        odometry.pose.pose.position.y = robot.y
+        odometry.pose.pose.orientation.z = math.sin(0.5 * robot.yaw)
+        odometry.pose.pose.orientation.w = math.cos(0.5 * robot.yaw)
+        odometry.twist.twist.linear = array_vector3(sensors[3:6])
+        odometry.twist.twist.angular = array_vector3(sensors[6:9])
+        self._odom_publisher.publish(odometry)
+        record = {
+            'episode': self._episode, 'step': self._steps, 'r_ext': reward,
+            'dense_reward': info['dense_reward'], 'cost': info['cost'],
+            'success': info['success'], 'terminated': terminated, 'truncated': truncated,
+            'episode_start': start, 'goal_distance': info['goal_distance'],
+            'goal_visible': info['goal_visible'], 'x': robot.x, 'y': robot.y, 'yaw': robot.yaw,
+        }
+        self._step_publisher.publish(_record('reff/step', stamp, record))
+
+    def _publish_episode(self, success: bool) -> None:
+        stamp = ns_to_time(self._sim_ns)
+        record = {'episode': self._episode, 'steps': self._steps, 'return': self._return,
+                  'cost': self._cost, 'success': success}
+        self._episode_publisher.publish(_record('reff/episode', stamp, record))
+
+    def destroy_node(self) -> None:
+        """Free the simulator with the node."""
+        self.env.close()
+        super().destroy_node()
+
+
+def _record(name: str, stamp: object, values: dict) -> DiagnosticArray:
+    """Pack key/values into a stamped DiagnosticArray (floats in repr, exact)."""
+    message = DiagnosticArray()
+    message.header.stamp = stamp
+    status = DiagnosticStatus(name=name, level=DiagnosticStatus.OK, message='')
+    status.values = [KeyValue(key=key, value=repr(float(value)) if isinstance(
+        value, (float, np.floating)) else str(value)) for key, value in values.items()]
+    message.status = [status]
+    return message
+
+
+def read_record(message: DiagnosticArray) -> dict[str, object]:
+    """Unpack a record written by this node: numbers as float/int, flags as bool."""
+    values: dict[str, object] = {}
+    for pair in message.status[0].values:
+        text = pair.value
+        if text in ('True', 'False'):
+            values[pair.key] = text == 'True'
+        else:
+            try:
+                values[pair.key] = int(text)
+            except ValueError:
+                values[pair.key] = float(text)
+    return values
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the sim node until Ctrl-C."""
+    localhost_by_default()
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

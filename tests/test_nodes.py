@@ -1,0 +1,216 @@
+"""In-process node tests: private rclpy context, loopback DDS, the test run's own domain."""
+
+import math
+
+from geometry_msgs.msg import Twist, Vector3Stamped
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import Float64
+
+from reff_policy.actor_critic import ActorCritic
+from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_policy.policy_node import PolicyNode
+from reff_reward import qos
+from reff_reward.conversions import ns_to_time, scan_ranges, vicinity_to_scan
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
+from reff_reward.graph import GraphConfig
+from reff_reward.reward_node import RewardNode
+from reff_reward.scan_model import scan_to_vicinity
+from reff_sim.point_env import PointTaskEnv
+from reff_sim.sim_node import SimNode
+from ros_helpers import Probe, ros_context, spin_until
+
+CATEGORIES = ['buttons', 'goal', 'hazards', 'gremlins']
+
+
+def lockstep_nodes(context, seed):
+    sim = SimNode(context=context, parameter_overrides=[
+        Parameter('task', value='navigation'), Parameter('level', value=1),
+        Parameter('seed', value=seed), Parameter('lockstep', value=True)])
+    reward = RewardNode(context=context, parameter_overrides=[
+        Parameter('categories', value=CATEGORIES), Parameter('use_step_records', value=True),
+        Parameter('reliable', value=True), Parameter('max_dist', value=3.0),
+        Parameter('publish_graph', value=False)])
+    return sim, reward
+
+
+def test_lockstep_topics_match_the_in_process_env_and_reward():
+    seed, steps = 5, 120
+    actions = np.random.default_rng(seed).uniform(-1, 1, (steps, 2)).astype(np.float32)
+    with ros_context() as context:
+        sim, reward = lockstep_nodes(context, seed)
+        probe = Probe(context)
+        outputs = probe.listen(Vector3Stamped, 'reff/reward', qos.LOCKSTEP)
+        scans = probe.listen(LaserScan, 'scan/goal', qos.LOCKSTEP)
+        driver = Node('driver', context=context)
+        commands = driver.create_publisher(Twist, 'cmd_vel', qos.LOCKSTEP)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (sim, reward, probe.node, driver):
+            executor.add_node(node)
+        assert spin_until(executor, lambda: len(outputs) == 1)
+        for k, action in enumerate(actions):
+            command = Twist()
+            command.linear.x = float(action[0]) * 1.5
+            command.angular.z = float(action[1]) * 3.0
+            commands.publish(command)
+            assert spin_until(executor, lambda: len(outputs) == k + 2), f'step {k}'
+        assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
+        topic_r_int = [m.vector.y for m in outputs]
+        topic_goal = [scan_to_vicinity(scan_ranges(s), s.angle_min, s.angle_increment,
+                                       s.range_min, s.range_max).values for s in scans]
+        for node in (sim, reward, probe.node, driver):
+            node.destroy_node()
+
+    env = PointTaskEnv('navigation', 1)
+    core = EffectiveResistanceReward(RewardConfig(tuple(CATEGORIES),
+                                                  graph=GraphConfig(max_dist=3.0)),
+                                     bearings=env.bearings)
+    observation, _ = env.reset(seed=seed)
+    core.reset(env.lidar_view(observation)[None].astype(np.float64))
+    expected_r_int = [0.0]
+    expected_goal = [env.lidar_view(observation)[1]]
+    for action in actions:
+        observation, *_ = env.step(action)
+        step = core.step(env.lidar_view(observation)[None].astype(np.float64))
+        expected_r_int.append(float(step.intrinsic[0]))
+        expected_goal.append(env.lidar_view(observation)[1])
+    env.close()
+    np.testing.assert_allclose(topic_goal, expected_goal, atol=1e-6)
+    np.testing.assert_allclose(topic_r_int, expected_r_int, atol=1e-6)
+    assert np.count_nonzero(expected_r_int) > steps // 2
+
+
+def fuzz_scans():
+    good = vicinity_to_scan(np.r_[np.full(4, 0.5), np.zeros(28)], 0.1, 3.0, ns_to_time(0),
+                            'laser', 0.02)
+
+    def variant(**fields):
+        scan = LaserScan()
+        for name in ('header', 'angle_min', 'angle_max', 'angle_increment', 'time_increment',
+                     'scan_time', 'range_min', 'range_max', 'ranges', 'intensities'):
+            setattr(scan, name, getattr(good, name))
+        for name, value in fields.items():
+            setattr(scan, name, value)
+        return scan
+
+    return {
+        'nan': variant(ranges=np.full(32, np.nan, dtype=np.float32)),
+        'negative': variant(ranges=np.full(32, -1.0, dtype=np.float32)),
+        'empty': variant(ranges=np.zeros(0, dtype=np.float32)),
+        'huge': variant(ranges=np.ones(100000, dtype=np.float32), angle_increment=6e-5),
+        'short': variant(ranges=np.ones(16, dtype=np.float32)),
+        'zero_increment': variant(angle_increment=0.0),
+        'negative_increment': variant(angle_increment=-0.2),
+        'good': good,
+    }
+
+
+def test_malformed_scans_never_crash_and_never_publish_nan():
+    with ros_context() as context:
+        reward = RewardNode(context=context, parameter_overrides=[
+            Parameter('categories', value=['obstacles', 'goal']),
+            Parameter('max_dist', value=3.0)])
+        probe = Probe(context)
+        r_int = probe.listen(Float64, 'reff/r_int', qos.RELIABLE)
+        r_eff = probe.listen(Float64, 'reff/r_eff', qos.RELIABLE)
+        kappa = probe.listen(Float64, 'reff/kappa', qos.RELIABLE)
+        publisher = Node('fuzzer', context=context)
+        topics = [publisher.create_publisher(LaserScan, f'scan/{c}', qos.SENSOR)
+                  for c in ('obstacles', 'goal')]
+        executor = SingleThreadedExecutor(context=context)
+        for node in (reward, probe.node, publisher):
+            executor.add_node(node)
+        spin_until(executor, lambda: all(t.get_subscription_count() for t in topics), 5.0)
+        cases = fuzz_scans()
+        rng = np.random.default_rng(0)
+        stamp = 1_000_000
+        names = list(cases) * 6
+        rng.shuffle(names)
+        for name in names:
+            stamp += 20_000_000
+            for k, topic in enumerate(topics):
+                # 'short' only on one category: beam counts differ across categories.
+                message = cases[name] if (name != 'short' or k == 0) else cases['good']
+                message.header.stamp = ns_to_time(max(stamp, 0))
+                topic.publish(message)
+            executor.spin_once(timeout_sec=0.01)
+        # A good set, then one stamped earlier: the second is dropped as going backwards.
+        for offset in (20_000_000, -10_000_000):
+            for topic in topics:
+                message = cases['good']
+                message.header.stamp = ns_to_time(stamp + offset)
+                topic.publish(message)
+            executor.spin_once(timeout_sec=0.01)
+        spin_until(executor, lambda: False, 1.0)
+        assert reward.counts['received'] > 0
+        assert reward.counts['invalid'] > 0
+        reasons = ' '.join(reward.reasons)
+        for expected in ('empty ranges', 'more than', 'angle_increment',
+                         'differ in beam count', 'backwards'):
+            assert expected in reasons, reasons
+        assert r_int and all(not math.isnan(m.data) for m in r_int + r_eff + kappa)
+        assert all(math.isfinite(m.data) for m in r_int + kappa)
+        # Well-formed scans with NaN or negative readings are used (readings -> 0).
+        assert reward.counts['invalid_readings'] > 0
+        for node in (reward, probe.node, publisher):
+            node.destroy_node()
+
+
+def test_runtime_parameters_are_applied_or_refused():
+    with ros_context() as context:
+        reward = RewardNode(context=context)
+        applied = reward.set_parameters([Parameter('tau', value=0.12),
+                                         Parameter('beta', value=2.0)])
+        assert all(result.successful for result in applied)
+        assert reward.config.tau == 0.12 and reward.config.beta == 2.0
+        refused = reward.set_parameters([Parameter('tau', value=0.0)])
+        assert not refused[0].successful and reward.config.tau == 0.12
+        read_only = reward.set_parameters([Parameter('categories', value=['a'])])
+        assert not read_only[0].successful
+        reward.destroy_node()
+
+
+def test_bad_parameters_fail_at_start_with_a_clear_error():
+    with ros_context() as context:
+        with pytest.raises(ValueError, match='unknown goal category'):
+            RewardNode(context=context, parameter_overrides=[
+                Parameter('categories', value=['a', 'b']), Parameter('goal_category',
+                                                                     value='goal')])
+        with pytest.raises(ValueError, match='task must be one of'):
+            SimNode(context=context, parameter_overrides=[Parameter('task', value='maze')])
+
+
+@pytest.fixture
+def random_checkpoint(tmp_path):
+    layout = ObservationLayout('navigation1', tuple(CATEGORIES), 32)
+    path = tmp_path / 'policy.pt'
+    save_checkpoint(path, ActorCritic(layout.size), layout)
+    return path
+
+
+def test_policy_node_drives_the_simulator_in_lockstep(random_checkpoint):
+    with ros_context() as context:
+        sim = SimNode(context=context, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('seed', value=1)])
+        policy = PolicyNode(context=context, parameter_overrides=[
+            Parameter('checkpoint', value=str(random_checkpoint)),
+            Parameter('reliable', value=True)])
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(sim)
+        executor.add_node(policy)
+        assert spin_until(executor, lambda: policy.actions_sent >= 30, 20.0)
+        assert sim._steps >= 29 or sim._episode > 0
+        sim.destroy_node()
+        policy.destroy_node()
+
+
+def test_policy_node_refuses_a_checkpoint_for_other_topics(random_checkpoint):
+    with ros_context() as context:
+        with pytest.raises(ValueError, match='expects LiDAR categories'):
+            PolicyNode(context=context, parameter_overrides=[
+                Parameter('checkpoint', value=str(random_checkpoint)),
+                Parameter('categories', value=['goal', 'hazards', 'vases'])])
