@@ -13,7 +13,7 @@ reward core and publishes, stamped like the scans they came from:
 | ``reff/kappa`` | std_msgs/Float64 | algebraic connectivity |
 | ``reff/goal_visible`` | std_msgs/Bool | |
 | ``reff/reward`` | geometry_msgs/Vector3Stamped | x = R_eff, y = r_int, z = kappa, scan stamp |
-| ``reff/graph`` | visualization_msgs/MarkerArray | the graph, at most ``graph_rate`` Hz |
+| ``reff/graph`` | visualization_msgs/MarkerArray | the graph (``graph_rate`` Hz at most, if heard) |
 | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray | received, dropped, invalid, with reasons |
 
 For a real robot, set ``categories`` to one name (e.g. ``['obstacles']``, topic
@@ -52,7 +52,8 @@ from reff_reward.effective_resistance_reward import (
     EffectiveResistanceReward, GraphMetrics, RewardConfig)
 from reff_reward.graph import GraphConfig, LidarGraph
 from reff_reward.intrinsic_reward import RewardWeights
-from reff_reward.scan_model import scan_to_vicinity, vicinity_from_distance
+from reff_reward.scan_model import (
+    beam_bearings, is_full_circle, ranges_to_vicinity, scan_to_vicinity, vicinity_from_distance)
 
 RUNTIME_PARAMETERS = ('tau', 'alpha', 'beta')
 """Parameters applied while running (they rebuild the reward and restart r_int)."""
@@ -304,29 +305,41 @@ class RewardNode(Node):
             raise ValueError('scans of one stamp differ in beam count or angles')
         first = ordered[0]
         max_dist = config.max_dist or first.range_max
-        sensed = [scan_to_vicinity(scan_ranges(s), s.angle_min, s.angle_increment, s.range_min,
-                                   s.range_max, max_dist, config.num_bins or None)
-                  for s in ordered]
-        self.counts['invalid_readings'] += sum(s.invalid_count for s in sensed)
+        if config.num_bins == 0 and len({(s.range_min, s.range_max) for s in ordered}) == 1:
+            # One call for every category when the scans share their geometry (the usual case).
+            stacked = np.stack([scan_ranges(s) for s in ordered])
+            values, invalid, _ = ranges_to_vicinity(stacked, first.range_min, first.range_max,
+                                                    max_dist)
+            bearings = beam_bearings(len(first.ranges), first.angle_min, first.angle_increment)
+            full_circle = is_full_circle(len(first.ranges), first.angle_increment)
+        else:
+            sensed = [scan_to_vicinity(scan_ranges(s), s.angle_min, s.angle_increment,
+                                       s.range_min, s.range_max, max_dist, config.num_bins or None)
+                      for s in ordered]
+            values = np.stack([v.values for v in sensed])
+            invalid = sum(v.invalid_count for v in sensed)
+            bearings, full_circle = sensed[0].bearings, sensed[0].full_circle
+        self.counts['invalid_readings'] += invalid
         key = (geometry.pop(), max_dist)
         if self._reward is None or key != self._geometry:
             reward_config = RewardConfig(
                 categories=config.categories, goal_category=config.goal_category or None,
-                graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=sensed[0].full_circle),
+                graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=full_circle),
                 weights=RewardWeights(alpha=config.alpha, beta=config.beta),
                 compute_kappa=config.compute_kappa)
-            self._reward = EffectiveResistanceReward(reward_config, 1,
-                                                     bearings=sensed[0].bearings)
+            self._reward = EffectiveResistanceReward(reward_config, 1, bearings=bearings)
             self._geometry = key
             start = True
-        vicinity = np.stack([s.values for s in sensed])[None]
+        vicinity = values[None]
         override = None
         if not config.goal_category:
             override = np.zeros((1, 2))
             if self._goal_point is not None and self._goal_point[1] in ('', first.header.frame_id):
                 distance, bearing = point_polar(self._goal_point[0])
                 override[0] = (float(vicinity_from_distance(distance, max_dist)), bearing)
-        keep = config.publish_graph and time.monotonic() >= self._next_graph
+        # Graph markers cost more than the reward: build them only for a listener.
+        keep = (config.publish_graph and time.monotonic() >= self._next_graph
+                and self._graph_publisher.get_subscription_count() > 0)
         if keep:
             self._next_graph = time.monotonic() + 1.0 / config.graph_rate
         if start:

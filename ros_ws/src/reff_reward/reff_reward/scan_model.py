@@ -129,7 +129,8 @@ def _map_ranges(ranges, range_min, range_max, max_dist, out):  # noqa: ANN001
 
 
 @lru_cache(maxsize=64)
-def _beam_bearings(count: int, angle_min: float, angle_increment: float) -> np.ndarray:
+def beam_bearings(count: int, angle_min: float, angle_increment: float) -> np.ndarray:
+    """Return (read-only, cached) bearings of ``count`` beams from angle_min by angle_increment."""
     bearings = angle_min + angle_increment * np.arange(count, dtype=np.float64)
     bearings.flags.writeable = False
     return bearings
@@ -189,7 +190,7 @@ def scan_to_vicinity(
         raise ValueError(
             f'{ranges.size} beams {angle_increment} rad apart span more than a full circle')
     values, invalid, beyond = ranges_to_vicinity(ranges, range_min, range_max, max_dist)
-    bearings = _beam_bearings(ranges.size, float(angle_min), float(angle_increment))
+    bearings = beam_bearings(ranges.size, float(angle_min), float(angle_increment))
     full = is_full_circle(ranges.size, angle_increment)
     if num_bins is not None and num_bins != ranges.size:
         values, bearings = max_pool_bins(values, bearings, num_bins, full)
