@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f'  end to end (publish -> reff/reward arrives): p50 {np.percentile(values, 50):.2f}'
               f' ms, p99 {np.percentile(values, 99):.2f} ms, max {values.max():.2f} ms')
     print(f'  computation in the node: {diagnostics.get("compute_us_mean", "?")} us per '
-          f'observation (scans -> vicinities -> graph -> R_eff, r_int, kappa; no marker subscriber)')
+          'observation (scans -> vicinities -> graph -> R_eff, r_int, kappa; no marker listener)')
     print(f'  node counters: { {k: v for k, v in diagnostics.items() if "reason" not in k} }')
     p99 = np.percentile(values, 99) if values.size else float('inf')
     compute = float(diagnostics.get('compute_us_mean', 'inf'))

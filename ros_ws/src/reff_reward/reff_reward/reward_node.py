@@ -13,7 +13,7 @@ reward core and publishes, stamped like the scans they came from:
 | ``reff/kappa`` | std_msgs/Float64 | algebraic connectivity |
 | ``reff/goal_visible`` | std_msgs/Bool | |
 | ``reff/reward`` | geometry_msgs/Vector3Stamped | x = R_eff, y = r_int, z = kappa, scan stamp |
-| ``reff/graph`` | visualization_msgs/MarkerArray | the graph (``graph_rate`` Hz at most, if heard) |
+| ``reff/graph`` | visualization_msgs/MarkerArray | the graph, <= ``graph_rate`` Hz, if heard |
 | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray | received, dropped, invalid, with reasons |
 
 For a real robot, set ``categories`` to one name (e.g. ``['obstacles']``, topic
