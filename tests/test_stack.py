@@ -90,7 +90,7 @@ def test_reward_node_on_the_real_recording(real_scans):
             due = time.monotonic() + period
             scan_topic.publish(scan)
             assert spin_until(executor, lambda: len(outputs) == k + 1, 5.0), f'scan {k}'
-            while time.monotonic() < due and k < 20:
+            while time.monotonic() < due:
                 executor.spin_once(timeout_sec=0.005)
         assert len(outputs) == len(scans) == 360
         assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
