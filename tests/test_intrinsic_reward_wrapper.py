@@ -61,3 +61,25 @@ def test_vector_wrapper_matches_single_env_wrappers_across_autoresets():
             restarting[k] = done or cut
             assert restarting[k] == bool(terminated[k] or truncated[k])
     vector.close()
+
+
+def test_vector_wrapper_same_step_autoreset_uses_the_final_observation():
+    seeds = [4, 5]
+    make = [lambda: gymnasium.make('reff/Fading0-v0', max_episode_steps=30) for _ in seeds]
+    vector = EffectiveResistanceRewardVectorWrapper(gymnasium.vector.SyncVectorEnv(
+        make, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP))
+    singles = [EffectiveResistanceRewardWrapper(gymnasium.make('reff/Fading0-v0',
+                                                               max_episode_steps=30))
+               for _ in seeds]
+    vector.reset(seed=seeds)
+    for single, seed in zip(singles, seeds):
+        single.reset(seed=seed)
+    for action in actions(2, 75):
+        _, rewards, terminated, truncated, info = vector.step(np.stack([action, action]))
+        for k, single in enumerate(singles):
+            _, reward, done, cut, single_info = single.step(action)
+            assert rewards[k] == pytest.approx(reward)
+            assert info['r_int'][k] == pytest.approx(single_info['r_int'])
+            if done or cut:
+                single.reset()
+    vector.close()

@@ -24,6 +24,7 @@ setup(
         'console_scripts': [
             'policy_node = reff_policy.policy_node:main',
             'reff_stack = reff_policy.stack:main',
+            'reff_train = reff_policy.train:main',
         ],
     },
 )

@@ -8,9 +8,11 @@ observation's LiDAR part only, as the paper does. ``info`` gains ``r_ext``,
 
 * :class:`EffectiveResistanceRewardWrapper` wraps one env.
 * :class:`EffectiveResistanceRewardVectorWrapper` wraps a Gymnasium vector env and
-  computes all environments' graphs in one batched call. It understands the
-  default next-step autoreset: the step that returns a new episode's first
-  observation primes that environment's reward state and gets r_int = 0.
+  computes all environments' graphs in one batched call. It understands both
+  autoreset modes: with next-step autoreset (Gymnasium's default) the step that
+  returns a new episode's first observation primes that environment's reward
+  state and gets r_int = 0; with same-step autoreset r_int of the last step comes
+  from ``info['final_obs']`` and the returned first observation primes the state.
 """
 
 from typing import Any
@@ -81,9 +83,13 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
                                       env.get_attr('max_dist')[0], env.num_envs, weights, tau,
                                       compute_kappa)
         self._restarting = np.zeros(env.num_envs, dtype=bool)
+        mode = env.metadata.get('autoreset_mode', gymnasium.vector.AutoresetMode.NEXT_STEP)
+        self._same_step = mode == gymnasium.vector.AutoresetMode.SAME_STEP
 
     def _lidar(self, observations: np.ndarray) -> np.ndarray:
-        return np.asarray(observations[:, SENSOR_SIZE:], dtype=np.float64).reshape(self._shape)
+        observations = np.asarray(observations)
+        return np.asarray(observations[:, SENSOR_SIZE:], dtype=np.float64).reshape(
+            (observations.shape[0],) + self._shape[1:])
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every sub-env and prime the reward."""
@@ -98,11 +104,20 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
         """Step all sub-envs; rewards become r_ext + alpha * r_int."""
         observations, rewards, terminated, truncated, info = self.env.step(actions)
         lidar = self._lidar(observations)
-        result = self.reward_core.step(lidar, np.asarray(rewards, dtype=np.float64))
-        intrinsic = np.where(self._restarting, 0.0, result.intrinsic)
+        ended = np.logical_or(terminated, truncated)
+        if self._same_step and ended.any():
+            last = lidar.copy()
+            for k in np.flatnonzero(info.get('_final_obs', ended)):
+                last[k] = self._lidar(np.asarray(info['final_obs'][k])[None])[0]
+            result = self.reward_core.step(last, np.asarray(rewards, dtype=np.float64))
+            self.reward_core.reset(lidar, mask=ended)
+        else:
+            result = self.reward_core.step(lidar, np.asarray(rewards, dtype=np.float64))
+        intrinsic = result.intrinsic if self._same_step else np.where(
+            self._restarting, 0.0, result.intrinsic)
         total = np.asarray(rewards, dtype=np.float64) + (
             self.reward_core.config.weights.alpha * intrinsic)
-        self._restarting = np.logical_or(terminated, truncated)
+        self._restarting = ended
         info = dict(info, r_ext=np.asarray(rewards), r_int=intrinsic,
                     r_eff=result.metrics.resistance, kappa=result.metrics.kappa)
         return observations, total, terminated, truncated, info

@@ -1,0 +1,113 @@
+"""
+Typed training configuration (style rule 10), with the paper's settings as defaults.
+
+How we read Table 2. "Num Episodes between Policy Update = 2" with 1000-step
+episodes and 20 parallel agents gives a rollout of ``rollout_steps = 2000`` steps
+per environment (40,000 transitions) per update; "Batch Size 2048" is then the
+minibatch size of each gradient step (about 20 minibatches per epoch, 4 epochs).
+The other reading (2048 transitions per update) is ``--rollout-steps 103
+--minibatch-size 512``; both stay configurable.
+"""
+
+import argparse
+from dataclasses import dataclass, field, fields
+import typing
+
+METHODS = ('ppo', 'ppo_ent', 'reff')
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run needs; one seed makes it repeat."""
+
+    task: str = 'navigation'
+    """navigation, building or fading."""
+    level: int = 1
+    """Difficulty level 0-2."""
+    method: str = 'reff'
+    """ppo, ppo_ent (entropy bonus) or reff (PPO on r_ext + alpha * r_int)."""
+    seed: int = 1
+    """Seeds Python, NumPy, torch and every environment."""
+    total_steps: int = 2_000_000
+    """Environment steps over all environments."""
+    num_envs: int = 20
+    """Parallel environments (Table 2)."""
+    rollout_steps: int = 2000
+    """Steps per environment between updates (2 episodes of 1000; see the module doc)."""
+    minibatch_size: int = 2048
+    """Transitions per gradient step (Table 2's batch size)."""
+    epochs: int = 4
+    """Passes over each rollout."""
+    learning_rate: float = 1e-4
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.2
+    entropy_coefficient: float | None = None
+    """None: 0.01 for ppo_ent, 0 otherwise."""
+    value_coefficient: float = 0.5
+    max_grad_norm: float = 0.5
+    hidden: int = 256
+    """Width of the shared two-layer MLP."""
+    alpha: float = 10.0
+    """Weight of r_int (reff)."""
+    beta: float = 5.0
+    """Goal loss / recovery reward (reff)."""
+    tau: float = 0.1
+    """Algorithm 2's threshold (reff)."""
+    reward_mode: str = 'sparse'
+    """Extrinsic reward: 'sparse' (K = 25, x10; the paper's) or 'dense'."""
+    max_episode_steps: int = 1000
+    threads: int = 1
+    """torch threads (1 is fastest on small machines; more oversubscribes)."""
+    output: str = 'runs'
+    """Folder for the run's CSV metrics and checkpoints."""
+    checkpoint_every: int = 5
+    """Write a checkpoint every this many updates (and at the end)."""
+    extra: dict = field(default_factory=dict)
+    """Free-form notes stored with checkpoints."""
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f'unknown method {self.method!r}; choose one of {", ".join(METHODS)}')
+        for name in ('total_steps', 'num_envs', 'rollout_steps', 'minibatch_size', 'epochs',
+                     'threads', 'checkpoint_every', 'hidden'):
+            if getattr(self, name) < 1:
+                raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')
+        if self.reward_mode not in ('sparse', 'dense'):
+            raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
+
+    @property
+    def entropy(self) -> float:
+        """Return the entropy coefficient in force."""
+        if self.entropy_coefficient is not None:
+            return self.entropy_coefficient
+        return 0.01 if self.method == 'ppo_ent' else 0.0
+
+    @property
+    def env_id(self) -> str:
+        """Return the Gymnasium id of the task."""
+        return f'reff/{self.task.capitalize()}{self.level}-v0'
+
+    @property
+    def run_name(self) -> str:
+        """Return the run's name: task__method__seed."""
+        return f'{self.task}{self.level}__{self.method}__{self.seed}'
+
+
+def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:
+    """Return an argparse parser with one --option per dataclass field."""
+    parser = argparse.ArgumentParser(description=description,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    hints = typing.get_type_hints(config_type)
+    for item in fields(config_type):
+        if item.name == 'extra':
+            continue
+        kind = hints[item.name]
+        if kind is bool:
+            parser.add_argument(f'--{item.name.replace("_", "-")}', action='store_true')
+            continue
+        if kind == (float | None):
+            kind = float
+        parser.add_argument(f'--{item.name.replace("_", "-")}', type=kind,
+                            default=item.default, dest=item.name)
+    return parser

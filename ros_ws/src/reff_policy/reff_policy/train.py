@@ -1,0 +1,263 @@
+"""
+reff_train: PPO on the Point tasks, with or without the effective-resistance reward.
+
+Reads top to bottom like CleanRL (rollout -> GAE -> epochs -> log), with the maths
+in :mod:`reff_policy.ppo`. Environments run in one process
+(``SyncVectorEnv``, same-step autoreset, so a time-limited episode's true final
+observation is at hand to bootstrap its value). For ``--method reff`` the
+rewards are r_ext + alpha * r_int from the batched wrapper. Metrics go to
+``<output>/<run>/metrics.csv`` every update; checkpoints are written atomically
+and a killed run resumes from the last one (``--resume``).
+"""
+
+import csv
+from dataclasses import asdict, replace
+import json
+from pathlib import Path
+import random
+import sys
+import time
+
+import gymnasium
+import numpy as np
+import torch
+
+from reff_policy.actor_critic import ActorCritic
+from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_policy.config import parser_for, TrainConfig
+from reff_policy.ppo import (
+    bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
+    normalize, value_loss)
+from reff_reward.intrinsic_reward import RewardWeights
+import reff_sim  # noqa: F401  (registers the envs)
+from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
+
+METRICS = ('update', 'global_step', 'episodes', 'episode_return', 'episode_length',
+           'success_rate', 'intrinsic_per_step', 'policy_loss', 'value_loss', 'entropy',
+           'action_std', 'explained_variance', 'steps_per_second', 'seconds_per_update')
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python, NumPy and torch (the environments are seeded on reset)."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def make_envs(config: TrainConfig) -> gymnasium.vector.VectorEnv:
+    """Return the training vector env (with the R_eff reward for method 'reff')."""
+    def make() -> gymnasium.Env:
+        env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
+                             reward_mode=config.reward_mode)
+        # Episode statistics of the env's own r_ext, whatever the training reward adds.
+        return gymnasium.wrappers.RecordEpisodeStatistics(env)
+
+    envs = gymnasium.vector.SyncVectorEnv(
+        [make] * config.num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
+    if config.method == 'reff':
+        envs = EffectiveResistanceRewardVectorWrapper(
+            envs, RewardWeights(alpha=config.alpha, beta=config.beta), tau=config.tau)
+    return envs
+
+
+class Trainer:
+    """One training run."""
+
+    def __init__(self, config: TrainConfig, quiet: bool = False) -> None:
+        """Set up envs, network, optimiser and the run folder."""
+        self.config = config
+        self.quiet = quiet
+        torch.set_num_threads(config.threads)
+        seed_everything(config.seed)
+        self.envs = make_envs(config)
+        base = self.envs.unwrapped
+        categories = base.get_attr('categories')[0]
+        num_bins = base.get_attr('num_bins')[0]
+        self.layout = ObservationLayout(f'{config.task}{config.level}', categories, num_bins)
+        self.model = ActorCritic(self.layout.size, hidden=config.hidden)
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate,
+                                          eps=1e-5)
+        self.folder = Path(config.output) / config.run_name
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.update = 0
+        self.global_step = 0
+        self.episodes = 0
+
+    # ------------------------------------------------------------ checkpoints
+    def save(self, name: str = 'checkpoint.pt') -> Path:
+        """Write the model, optimiser and counters atomically."""
+        path = self.folder / name
+        save_checkpoint(path, self.model, self.layout, {
+            'config': json.dumps(asdict(self.config)), 'update': self.update,
+            'global_step': self.global_step, 'episodes': self.episodes,
+            'optimizer': self.optimizer.state_dict()})
+        return path
+
+    def resume(self) -> bool:
+        """Continue from the run folder's checkpoint if there is one."""
+        path = self.folder / 'checkpoint.pt'
+        if not path.is_file():
+            return False
+        payload = torch.load(path, map_location='cpu', weights_only=True)
+        self.model.load_state_dict(payload['state_dict'])
+        extra = payload['extra']
+        self.optimizer.load_state_dict(extra['optimizer'])
+        self.update, self.global_step = int(extra['update']), int(extra['global_step'])
+        self.episodes = int(extra['episodes'])
+        seed_everything(self.config.seed + self.update)
+        return True
+
+    # ---------------------------------------------------------------- training
+    def run(self) -> dict[str, float]:
+        """Train until ``total_steps``; return the last update's metrics."""
+        config = self.config
+        envs_count, horizon = config.num_envs, config.rollout_steps
+        size = self.layout.size
+        observations = torch.zeros((horizon, envs_count, size))
+        actions = torch.zeros((horizon, envs_count, 2))
+        log_probs = torch.zeros((horizon, envs_count))
+        rewards = torch.zeros((horizon, envs_count))
+        values = torch.zeros((horizon, envs_count))
+        ends = torch.zeros((horizon, envs_count), dtype=torch.bool)
+        intrinsic = np.zeros((horizon, envs_count))
+        observation, _ = self.envs.reset(seed=config.seed + 1000 * self.update)
+        observation = torch.as_tensor(observation)
+        metrics: dict[str, float] = {}
+        csv_path = self.folder / 'metrics.csv'
+        new_file = not csv_path.exists() or self.update == 0
+        with open(csv_path, 'w' if new_file else 'a', newline='') as stream:
+            writer = csv.DictWriter(stream, fieldnames=METRICS)
+            if new_file:
+                writer.writeheader()
+            while self.global_step < config.total_steps:
+                begin = time.perf_counter()
+                finished_returns, finished_lengths, finished_success = [], [], []
+                for t in range(horizon):
+                    with torch.no_grad():
+                        distribution, value = self.model(observation)
+                        action = distribution.sample()
+                    observations[t], actions[t], values[t] = observation, action, value
+                    log_probs[t] = distribution.log_prob(action).sum(-1)
+                    step = self.envs.step(action.clamp(-1.0, 1.0).numpy())
+                    next_observation, reward, terminated, truncated, info = step
+                    reward = torch.as_tensor(reward, dtype=torch.float32)
+                    if truncated.any():
+                        final = torch.as_tensor(np.stack([
+                            info['final_obs'][k] if truncated[k] else next_observation[k]
+                            for k in range(envs_count)]))
+                        with torch.no_grad():
+                            _, final_value = self.model(final)
+                        reward = bootstrap_truncated(reward, torch.as_tensor(truncated),
+                                                     final_value, config.gamma)
+                    rewards[t] = reward
+                    ends[t] = torch.as_tensor(terminated | truncated)
+                    if 'r_int' in info:
+                        intrinsic[t] = info['r_int']
+                    self._track(info, terminated | truncated, finished_returns,
+                                finished_lengths, finished_success)
+                    observation = torch.as_tensor(next_observation)
+                self.global_step += horizon * envs_count
+                with torch.no_grad():
+                    _, next_value = self.model(observation)
+                advantages, returns = generalized_advantages(
+                    rewards, values, next_value, ends, config.gamma, config.gae_lambda)
+                losses = self._update(observations.reshape(-1, size), actions.reshape(-1, 2),
+                                      log_probs.reshape(-1), advantages.reshape(-1),
+                                      returns.reshape(-1))
+                self.update += 1
+                elapsed = time.perf_counter() - begin
+                metrics = {
+                    'update': self.update, 'global_step': self.global_step,
+                    'episodes': self.episodes,
+                    'episode_return': _mean(finished_returns),
+                    'episode_length': _mean(finished_lengths),
+                    'success_rate': _mean(finished_success),
+                    'intrinsic_per_step': float(intrinsic.mean()),
+                    **losses,
+                    'explained_variance': explained_variance(values.reshape(-1),
+                                                             returns.reshape(-1)),
+                    'steps_per_second': horizon * envs_count / elapsed,
+                    'seconds_per_update': elapsed,
+                }
+                writer.writerow(metrics)
+                stream.flush()
+                if self.update % config.checkpoint_every == 0:
+                    self.save()
+                if not self.quiet:
+                    print(f'[{config.run_name}] {self.global_step:>9d}/{config.total_steps} '
+                          f'steps  return {metrics["episode_return"]:8.3f}  success '
+                          f'{metrics["success_rate"]:5.2f}  std {metrics["action_std"]:.3f}  '
+                          f'{metrics["steps_per_second"]:6.0f} steps/s', flush=True)
+        self.save()
+        self.save('final.pt')
+        self.envs.close()
+        return metrics
+
+    def _track(self, info: dict, ended: np.ndarray, returns: list, lengths: list,
+               successes: list) -> None:
+        # The env's own r_ext and episode statistics, whatever the training reward.
+        final = info.get('final_info', {})
+        for k in np.flatnonzero(ended):
+            self.episodes += 1
+            successes.append(float(bool(final.get('success', np.zeros(len(ended)))[k])))
+        if 'episode' in final:
+            returns.extend(final['episode']['r'][ended].tolist())
+            lengths.extend(final['episode']['l'][ended].tolist())
+
+    def _update(self, observations: torch.Tensor, actions: torch.Tensor,
+                old_log_probs: torch.Tensor, advantages: torch.Tensor,
+                returns: torch.Tensor) -> dict[str, float]:
+        config = self.config
+        count = observations.shape[0]
+        generator = torch.Generator().manual_seed(config.seed * 100003 + self.update)
+        totals = {'policy_loss': 0.0, 'value_loss': 0.0, 'entropy': 0.0}
+        batches = 0
+        for _ in range(config.epochs):
+            order = torch.randperm(count, generator=generator)
+            for start in range(0, count, config.minibatch_size):
+                index = order[start:start + config.minibatch_size]
+                distribution, value = self.model(observations[index])
+                new_log_prob = distribution.log_prob(actions[index]).sum(-1)
+                entropy = distribution.entropy().sum(-1).mean()
+                policy = clipped_policy_loss(new_log_prob, old_log_probs[index],
+                                             normalize(advantages[index]), config.clip)
+                critic = value_loss(value, returns[index])
+                loss = policy + config.value_coefficient * critic - config.entropy * entropy
+                self.optimizer.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(self.model.parameters(), config.max_grad_norm)
+                self.optimizer.step()
+                totals['policy_loss'] += policy.item()
+                totals['value_loss'] += critic.item()
+                totals['entropy'] += entropy.item()
+                batches += 1
+        result = {key: value / batches for key, value in totals.items()}
+        result['action_std'] = self.model.log_std.detach().exp().mean().item()
+        return result
+
+
+def _mean(values: list) -> float:
+    return float(np.mean(values)) if values else float('nan')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Train from the command line."""
+    parser = parser_for(TrainConfig, __doc__.strip().splitlines()[0])
+    parser.add_argument('--resume', action='store_true', help='continue a killed run')
+    arguments = vars(parser.parse_args(argv))
+    resume = arguments.pop('resume')
+    try:
+        config = replace(TrainConfig(), **arguments)
+    except ValueError as error:
+        print(f'reff_train: {error}', file=sys.stderr)
+        return 2
+    trainer = Trainer(config)
+    if resume and trainer.resume():
+        print(f'resumed {config.run_name} at update {trainer.update}')
+    print(json.dumps(asdict(config)))
+    trainer.run()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

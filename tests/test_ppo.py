@@ -1,0 +1,135 @@
+"""PPO: analytic checks of its maths, checkpoints, and a short run that repeats exactly."""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from reff_policy.actor_critic import ActorCritic
+from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
+from reff_policy.config import TrainConfig
+from reff_policy.ppo import (
+    bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
+    normalize, value_loss)
+from reff_policy.train import Trainer
+
+
+def test_gae_with_lambda_one_is_the_discounted_return_minus_value():
+    rewards = torch.tensor([[1.0], [2.0], [3.0]])
+    values = torch.tensor([[0.5], [0.25], [0.125]])
+    ends = torch.zeros((3, 1), dtype=torch.bool)
+    advantages, returns = generalized_advantages(rewards, values, torch.tensor([4.0]), ends,
+                                                 gamma=0.5, lam=1.0)
+    expected_returns = [1 + 0.5 * 2 + 0.25 * 3 + 0.125 * 4, 2 + 0.5 * 3 + 0.25 * 4, 3 + 0.5 * 4]
+    np.testing.assert_allclose(returns[:, 0], expected_returns)
+    np.testing.assert_allclose(advantages[:, 0], np.array(expected_returns) - [0.5, 0.25, 0.125])
+
+
+def test_gae_with_lambda_zero_is_the_td_error_and_stops_at_episode_ends():
+    rewards = torch.tensor([[1.0], [1.0], [1.0]])
+    values = torch.tensor([[2.0], [3.0], [4.0]])
+    ends = torch.tensor([[False], [True], [False]])
+    advantages, _ = generalized_advantages(rewards, values, torch.tensor([5.0]), ends,
+                                           gamma=0.9, lam=0.0)
+    np.testing.assert_allclose(advantages[:, 0], [1 + 0.9 * 3 - 2, 1 - 3, 1 + 0.9 * 5 - 4],
+                               rtol=1e-6)
+    full, _ = generalized_advantages(rewards, values, torch.tensor([5.0]), ends, 0.9, 1.0)
+    # Nothing flows back across the episode end at t = 1.
+    assert full[1, 0] == pytest.approx(1 - 3)
+    assert full[0, 0].item() == pytest.approx((1 + 0.9 * 3 - 2) + 0.9 * (1 - 3), abs=1e-6)
+
+
+def test_truncation_bootstraps_termination_does_not():
+    rewards = torch.tensor([1.0, 1.0])
+    out = bootstrap_truncated(rewards, torch.tensor([True, False]), torch.tensor([10.0, 10.0]),
+                              gamma=0.99)
+    np.testing.assert_allclose(out, [1.0 + 9.9, 1.0])
+
+
+def test_clipped_loss_and_the_rest():
+    advantages = torch.tensor([1.0, -1.0])
+    old = torch.log(torch.tensor([0.5, 0.5]))
+    new = torch.log(torch.tensor([0.75, 0.75]))  # ratio 1.5 for both
+    # Positive advantage: clipped at 1.2; negative: min picks the unclipped -1.5.
+    assert clipped_policy_loss(new, old, advantages, 0.2).item() == pytest.approx(
+        -(1.2 * 1.0 + 1.5 * -1.0) / 2)
+    assert value_loss(torch.tensor([1.0, 3.0]), torch.tensor([0.0, 0.0])).item() == 2.5
+    normalised = normalize(torch.tensor([1.0, 2.0, 3.0]))
+    assert normalised.mean().item() == pytest.approx(0.0, abs=1e-7)
+    assert normalised.std(unbiased=False).item() == pytest.approx(1.0, rel=1e-6)
+    assert explained_variance(torch.tensor([1.0, 2.0]), torch.tensor([1.0, 2.0])) == 1.0
+    assert math.isnan(explained_variance(torch.zeros(2), torch.ones(2)))
+
+
+def test_network_shapes_follow_table_2():
+    model = ActorCritic(140)
+    assert [layer.out_features for layer in model.trunk if hasattr(layer, 'out_features')] == [
+        256, 256]
+    distribution, value = model(torch.zeros(5, 140))
+    assert distribution.mean.shape == (5, 2) and value.shape == (5,)
+    assert model.log_std.shape == (2,)
+
+
+def test_checkpoint_round_trip_and_refusals(tmp_path):
+    layout = ObservationLayout('fading1', ('goal', 'hazards', 'vases'), 32)
+    model = ActorCritic(layout.size)
+    save_checkpoint(tmp_path / 'p.pt', model, layout, {'note': 'x'})
+    loaded, loaded_layout, extra = load_checkpoint(tmp_path / 'p.pt')
+    assert loaded_layout == layout and extra == {'note': 'x'}
+    sample = torch.randn(3, layout.size)
+    torch.testing.assert_close(loaded.act_deterministic(sample), model.act_deterministic(sample))
+    torch.save({'something': 'else'}, tmp_path / 'other.pt')
+    with pytest.raises(ValueError, match='not a reff-policy'):
+        load_checkpoint(tmp_path / 'other.pt')
+    with pytest.raises(ValueError, match='no checkpoint'):
+        load_checkpoint(tmp_path / 'missing.pt')
+
+
+def tiny(tmp_path, method, seed=3, **changes):
+    settings = dict(task='fading', level=1, method=method, seed=seed, total_steps=384,
+                    num_envs=2, rollout_steps=64, minibatch_size=64, epochs=2,
+                    max_episode_steps=100, output=str(tmp_path), checkpoint_every=1)
+    settings.update(changes)
+    return TrainConfig(**settings)
+
+
+@pytest.mark.parametrize('method', ['ppo', 'reff'])
+def test_one_seed_makes_a_short_run_repeat_exactly(tmp_path, method):
+    first = Trainer(tiny(tmp_path / 'a', method), quiet=True)
+    first.run()
+    second = Trainer(tiny(tmp_path / 'b', method), quiet=True)
+    second.run()
+    for a, b in zip(first.model.state_dict().values(), second.model.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    rows = [list(csv.DictReader(open(t.folder / 'metrics.csv'))) for t in (first, second)]
+    drop = ('steps_per_second', 'seconds_per_update')
+    assert [{k: v for k, v in r.items() if k not in drop} for r in rows[0]] == [
+        {k: v for k, v in r.items() if k not in drop} for r in rows[1]]
+    assert len(rows[0]) == 3
+    other = Trainer(tiny(tmp_path / 'c', method, seed=4), quiet=True)
+    other.run()
+    assert not torch.equal(other.model.log_std, first.model.log_std) or not torch.equal(
+        other.model.actor.weight, first.model.actor.weight)
+
+
+def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
+    trainer = Trainer(tiny(tmp_path, 'reff', total_steps=256), quiet=True)
+    metrics = trainer.run()
+    assert metrics['intrinsic_per_step'] != 0.0
+    resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512), quiet=True)
+    assert resumed.resume() and resumed.update == 2 and resumed.global_step == 256
+    resumed.run()
+    assert resumed.update == 4
+    model, layout, extra = load_checkpoint(resumed.folder / 'final.pt')
+    assert layout.categories == ('goal', 'hazards', 'vases') and extra['global_step'] == 512
+
+
+def test_bad_configs():
+    with pytest.raises(ValueError, match='ppo, ppo_ent, reff'):
+        TrainConfig(method='sac')
+    with pytest.raises(ValueError, match='num_envs'):
+        TrainConfig(num_envs=0)
+    assert TrainConfig(method='ppo_ent').entropy == 0.01
+    assert TrainConfig(method='reff').entropy == 0.0
