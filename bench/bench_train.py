@@ -22,8 +22,8 @@ from reff_policy.config import TrainConfig
 from reff_policy.train import Trainer
 
 
-def seconds_per_update(method: str, updates: int, rollout: int, folder: str) -> tuple[float,
-                                                                                       float]:
+def seconds_per_update(method: str, updates: int, rollout: int,
+                       folder: str) -> tuple[float, float]:
     """Train ``updates`` updates; return (median seconds per update, steps per second)."""
     config = TrainConfig(task='navigation', level=1, method=method, seed=0,
                          total_steps=updates * rollout * 20, rollout_steps=rollout,

@@ -88,9 +88,10 @@ def test_checkpoint_round_trip_and_refusals(tmp_path):
 
 
 def tiny(tmp_path, method, seed=3, **changes):
-    settings = dict(task='fading', level=1, method=method, seed=seed, total_steps=384,
-                    num_envs=2, rollout_steps=64, minibatch_size=64, epochs=2,
-                    max_episode_steps=100, output=str(tmp_path), checkpoint_every=1)
+    settings = {'task': 'fading', 'level': 1, 'method': method, 'seed': seed,
+                'total_steps': 384, 'num_envs': 2, 'rollout_steps': 64, 'minibatch_size': 64,
+                'epochs': 2, 'max_episode_steps': 100, 'output': str(tmp_path),
+                'checkpoint_every': 1}
     settings.update(changes)
     return TrainConfig(**settings)
 
