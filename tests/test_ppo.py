@@ -134,3 +134,22 @@ def test_bad_configs():
         TrainConfig(num_envs=0)
     assert TrainConfig(method='ppo_ent').entropy == 0.01
     assert TrainConfig(method='reff').entropy == 0.0
+
+
+def test_evaluation_protocol_on_a_short_run(tmp_path):
+    from reff_policy.evaluate import evaluate_checkpoint, loss_plateau, main, summarise
+
+    trainer = Trainer(tiny(tmp_path, 'reff', total_steps=256), quiet=True)
+    trainer.run()
+    checkpoint = trainer.folder / 'final.pt'
+    records = evaluate_checkpoint(checkpoint, episodes=3, parallel=2, max_steps=60)
+    assert len(records['success']) == 3
+    assert all(t == 60 or s for t, s in zip(records['timesteps'], records['success']))
+    figures = summarise(records)
+    assert 0.0 <= figures['success_rate'] <= 100.0
+    assert 0.0 <= figures['goal_visibility'] <= 100.0
+    assert loss_plateau(trainer.folder / 'metrics.csv') in range(1, 3)
+    output = tmp_path / 'report'
+    assert main(['--run', f'reff={checkpoint}', '--episodes', '2', '--output', str(output)]) == 0
+    assert (output / 'evaluation.json').is_file() and (output / 'success.png').is_file()
+    assert '| reff | 1 | 2 |' in (output / 'evaluation.md').read_text()

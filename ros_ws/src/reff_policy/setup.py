@@ -25,6 +25,7 @@ setup(
             'policy_node = reff_policy.policy_node:main',
             'reff_stack = reff_policy.stack:main',
             'reff_train = reff_policy.train:main',
+            'reff_evaluate = reff_policy.evaluate:main',
         ],
     },
 )

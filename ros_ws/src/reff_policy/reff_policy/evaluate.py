@@ -1,0 +1,207 @@
+"""
+reff_evaluate: the evaluation protocol of section 5 over trained checkpoints.
+
+For each checkpoint (one per training seed): ``--episodes`` new episodes (200 by
+default, seeded apart from training) with the deterministic mean action. Per
+method, over all its checkpoints:
+
+* success rate (%);
+* timesteps to the goal: median with 25th/75th percentiles, failures counted
+  as the 1000-step limit;
+* normalised reward: the dense default reward averaged per step within each
+  episode, then the median (with percentiles) over episodes;
+* goal visibility (Table 5): the share of steps with the goal on the LiDAR;
+* Spearman correlation of the critic's V(s) with -R_eff(s) over the steps where
+  the goal is visible (Figure 6);
+* the loss-plateau update (Figure 5), read from the run's metrics.csv: the first
+  update after which the value loss stays within 10% of its median over the
+  last 10% of updates.
+
+Writes ``evaluation.json``, ``evaluation.md`` and PNG figures to ``--output``.
+"""
+
+import argparse
+import csv
+import json
+from pathlib import Path
+import sys
+
+import gymnasium
+import numpy as np
+from scipy.stats import spearmanr
+import torch
+
+from reff_policy.checkpoint import load_checkpoint
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
+from reff_reward.graph import GraphConfig
+import reff_sim  # noqa: F401  (registers the envs)
+
+EVALUATION_SEED = 1_000_000
+"""Evaluation episodes use seeds from here on, apart from any training seed."""
+
+
+def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
+                        max_steps: int = 1000) -> dict[str, list]:
+    """Run ``episodes`` deterministic episodes; return per-episode and per-step records."""
+    model, layout, _ = load_checkpoint(path)
+    task, level = layout.task[:-1], int(layout.task[-1])
+    envs = [gymnasium.make(f'reff/{task.capitalize()}{level}-v0', max_episode_steps=max_steps)
+            for _ in range(min(parallel, episodes))]
+    base = envs[0].unwrapped
+    core = EffectiveResistanceReward(
+        RewardConfig(base.categories, graph=GraphConfig(max_dist=base.max_dist),
+                     compute_kappa=False), num_envs=1, bearings=base.bearings)
+    records = {'success': [], 'timesteps': [], 'normalised_reward': [], 'visibility': [],
+               'value': [], 'resistance': []}
+    next_episode = 0
+    state = []
+    for env in envs:
+        observation, _ = env.reset(seed=EVALUATION_SEED + next_episode)
+        next_episode += 1
+        state.append({'obs': observation, 'dense': [], 'seen': [], 'live': True})
+    while any(s['live'] for s in state):
+        live = [k for k, s in enumerate(state) if s['live']]
+        batch = torch.as_tensor(np.stack([state[k]['obs'] for k in live]))
+        with torch.no_grad():
+            _, values = model(batch)
+            actions = model.act_deterministic(batch).numpy()
+        for index, k in enumerate(live):
+            lidar = base.lidar_view(state[k]['obs'])[None].astype(np.float64)
+            metrics = core.evaluate(lidar)
+            if metrics.goal_visible[0]:
+                records['value'].append(float(values[index]))
+                records['resistance'].append(float(metrics.resistance[0]))
+            observation, _, terminated, truncated, info = envs[k].step(actions[index])
+            entry = state[k]
+            entry['dense'].append(info['dense_reward'])
+            entry['seen'].append(info['goal_visible'])
+            entry['obs'] = observation
+            if terminated or truncated:
+                success = bool(info['success'])
+                records['success'].append(success)
+                records['timesteps'].append(len(entry['dense']) if success else max_steps)
+                records['normalised_reward'].append(float(np.mean(entry['dense'])))
+                records['visibility'].append(float(np.mean(entry['seen'])))
+                if next_episode < episodes:
+                    entry['obs'], _ = envs[k].reset(seed=EVALUATION_SEED + next_episode)
+                    entry['dense'], entry['seen'] = [], []
+                    next_episode += 1
+                else:
+                    entry['live'] = False
+    for env in envs:
+        env.close()
+    return records
+
+
+def loss_plateau(metrics_csv: Path) -> int | None:
+    """Return the update after which the value loss stays near its final level."""
+    if not metrics_csv.is_file():
+        return None
+    with open(metrics_csv) as stream:
+        losses = np.array([float(row['value_loss']) for row in csv.DictReader(stream)])
+    if losses.size < 2:
+        return None
+    final = float(np.median(losses[-max(1, losses.size // 10):]))
+    outside = np.flatnonzero(np.abs(losses - final) > 0.1 * abs(final))
+    return int(outside[-1] + 2) if outside.size else 1
+
+
+def summarise(records: dict[str, list]) -> dict[str, float]:
+    """Return the protocol's figures for one method."""
+    steps = np.array(records['timesteps'], dtype=float)
+    reward = np.array(records['normalised_reward'])
+    rho = float('nan')
+    if len(records['value']) > 2:
+        rho = float(spearmanr(records['value'], -np.array(records['resistance'])).statistic)
+    return {
+        'episodes': len(steps),
+        'success_rate': 100.0 * float(np.mean(records['success'])),
+        'timesteps_median': float(np.median(steps)),
+        'timesteps_p25': float(np.percentile(steps, 25)),
+        'timesteps_p75': float(np.percentile(steps, 75)),
+        'normalised_reward_median': float(np.median(reward)),
+        'normalised_reward_p25': float(np.percentile(reward, 25)),
+        'normalised_reward_p75': float(np.percentile(reward, 75)),
+        'goal_visibility': 100.0 * float(np.mean(records['visibility'])),
+        'spearman_value_vs_minus_reff': rho,
+    }
+
+
+def markdown_table(results: dict[str, dict]) -> str:
+    """Return the figures as a Markdown table."""
+    lines = ['| method | checkpoints | episodes | success % | timesteps median (p25; p75) | '
+             'normalised reward median (p25; p75) | goal visibility % | Spearman V vs -R_eff | '
+             'loss plateau update |', '|---|---|---|---|---|---|---|---|---|']
+    for method, r in results.items():
+        lines.append(
+            f'| {method} | {r["checkpoints"]} | {r["episodes"]} | {r["success_rate"]:.1f} | '
+            f'{r["timesteps_median"]:.0f} ({r["timesteps_p25"]:.0f}; {r["timesteps_p75"]:.0f}) | '
+            f'{r["normalised_reward_median"]:.5f} ({r["normalised_reward_p25"]:.5f}; '
+            f'{r["normalised_reward_p75"]:.5f}) | {r["goal_visibility"]:.1f} | '
+            f'{r["spearman_value_vs_minus_reff"]:.3f} | {r["loss_plateau"]} |')
+    return '\n'.join(lines) + '\n'
+
+
+def figures(results: dict[str, dict], raw: dict[str, dict], folder: Path) -> list[Path]:
+    """Write success bars and timestep box plots as PNG; return their paths."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    methods = list(results)
+    paths = []
+    figure, axis = plt.subplots(figsize=(4, 3))
+    axis.bar(methods, [results[m]['success_rate'] for m in methods], color='#4477aa')
+    axis.set_ylabel('success %')
+    axis.set_ylim(0, 100)
+    figure.tight_layout()
+    paths.append(folder / 'success.png')
+    figure.savefig(paths[-1], dpi=120)
+    plt.close(figure)
+    figure, axis = plt.subplots(figsize=(4, 3))
+    axis.boxplot([raw[m]['timesteps'] for m in methods], tick_labels=methods)
+    axis.set_ylabel('timesteps to goal (failures = 1000)')
+    figure.tight_layout()
+    paths.append(folder / 'timesteps.png')
+    figure.savefig(paths[-1], dpi=120)
+    plt.close(figure)
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Evaluate checkpoints grouped by method: ``--run METHOD=PATH`` (repeatable)."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--run', action='append', required=True, metavar='METHOD=CHECKPOINT',
+                        help='a checkpoint of a method (repeat for each seed and method)')
+    parser.add_argument('--episodes', type=int, default=200, help='episodes per checkpoint')
+    parser.add_argument('--output', type=Path, default=Path('results'))
+    args = parser.parse_args(argv)
+    groups: dict[str, list[Path]] = {}
+    for item in args.run:
+        method, _, path = item.partition('=')
+        if not path:
+            parser.error(f'--run needs METHOD=CHECKPOINT, got {item!r}')
+        groups.setdefault(method, []).append(Path(path))
+    args.output.mkdir(parents=True, exist_ok=True)
+    results, raw = {}, {}
+    for method, paths in groups.items():
+        merged: dict[str, list] = {}
+        plateaus = []
+        for path in paths:
+            records = evaluate_checkpoint(path, args.episodes)
+            for key, values in records.items():
+                merged.setdefault(key, []).extend(values)
+            plateaus.append(loss_plateau(path.parent / 'metrics.csv'))
+        raw[method] = merged
+        results[method] = dict(summarise(merged), checkpoints=len(paths),
+                               loss_plateau=[p for p in plateaus])
+        print(f'{method}: {results[method]}', flush=True)
+    (args.output / 'evaluation.json').write_text(json.dumps(results, indent=2))
+    (args.output / 'evaluation.md').write_text(markdown_table(results))
+    figures(results, raw, args.output)
+    print(markdown_table(results))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
