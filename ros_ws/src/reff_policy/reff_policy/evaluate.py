@@ -194,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
             plateaus.append(loss_plateau(path.parent / 'metrics.csv'))
         raw[method] = merged
         results[method] = dict(summarise(merged), checkpoints=len(paths),
-                               loss_plateau=[p for p in plateaus])
+                               loss_plateau=list(plateaus))
         print(f'{method}: {results[method]}', flush=True)
     (args.output / 'evaluation.json').write_text(json.dumps(results, indent=2))
     (args.output / 'evaluation.md').write_text(markdown_table(results))
