@@ -19,8 +19,6 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
 import torch
@@ -28,7 +26,7 @@ import torch
 from reff_policy.checkpoint import load_checkpoint
 from reff_reward import qos
 from reff_reward.conversions import scan_problem, scan_ranges, time_to_ns, vector3_array
-from reff_reward.discovery import localhost_by_default
+from reff_reward.discovery import spin_node
 from reff_reward.scan_model import scan_to_vicinity
 
 MAX_SPEED = 1.5
@@ -130,18 +128,7 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the policy node until Ctrl-C."""
-    localhost_by_default()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PolicyNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(PolicyNode, args)
 
 
 if __name__ == '__main__':

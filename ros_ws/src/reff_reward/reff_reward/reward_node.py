@@ -37,8 +37,6 @@ from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
 import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import Bool, ColorRGBA, Float64
@@ -47,7 +45,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from reff_reward import qos
 from reff_reward.conversions import (
     ns_to_time, point_polar, scan_problem, scan_ranges, time_to_ns)
-from reff_reward.discovery import localhost_by_default
+from reff_reward.discovery import spin_node
 from reff_reward.effective_resistance_reward import (
     EffectiveResistanceReward, GraphMetrics, RewardConfig)
 from reff_reward.graph import GraphConfig, LidarGraph
@@ -398,18 +396,7 @@ def graph_markers(graph: LidarGraph, header: object) -> MarkerArray:
 
 def main(args: list[str] | None = None) -> None:
     """Run the reward node until Ctrl-C."""
-    localhost_by_default()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RewardNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(RewardNode, args)
 
 
 if __name__ == '__main__':

@@ -31,8 +31,6 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
@@ -40,7 +38,7 @@ from std_srvs.srv import Trigger
 
 from reff_reward import qos
 from reff_reward.conversions import array_vector3, ns_to_time, vicinity_to_scan
-from reff_reward.discovery import localhost_by_default
+from reff_reward.discovery import spin_node
 from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
 from reff_sim.tasks import LEVELS, TASKS
 
@@ -275,18 +273,7 @@ def read_record(message: DiagnosticArray) -> dict[str, object]:
 
 def main(args: list[str] | None = None) -> None:
     """Run the sim node until Ctrl-C."""
-    localhost_by_default()
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin_node(SimNode, args)
 
 
 if __name__ == '__main__':
