@@ -153,3 +153,23 @@ def test_evaluation_protocol_on_a_short_run(tmp_path):
     assert main(['--run', f'reff={checkpoint}', '--episodes', '2', '--output', str(output)]) == 0
     assert (output / 'evaluation.json').is_file() and (output / 'success.png').is_file()
     assert '| reff | 1 | 2 |' in (output / 'evaluation.md').read_text()
+
+
+def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
+    from reff_policy.benchmark import main
+
+    small = '--num-envs 2 --rollout-steps 64 --minibatch-size 64 --max-episode-steps 100'
+    code = main(['--tasks', 'fading0', '--methods', 'ppo', 'reff', '--seeds', '1',
+                 '--total-steps', '256', '--episodes', '2', '--jobs', '2',
+                 '--train-args', small,
+                 '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'results')])
+    assert code == 0
+    report = (tmp_path / 'results' / 'report.md').read_text()
+    assert '## fading0' in report and '| ppo | 1 | 2 |' in report and '| reff | 1 | 2 |' in report
+    assert (tmp_path / 'results' / 'fading0_learning_curves.png').is_file()
+    # A finished grid is reused, not retrained.
+    before = (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime
+    assert main(['--tasks', 'fading0', '--methods', 'ppo', '--seeds', '1', '--total-steps',
+                 '256', '--episodes', '1', '--train-args', small, '--runs', str(tmp_path / 'runs'), '--output',
+                 str(tmp_path / 'again')]) == 0
+    assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before

@@ -1,0 +1,151 @@
+"""
+reff_benchmark: train a grid of tasks x methods x seeds, evaluate it, write one report.
+
+Each run is ``reff_train`` with the given budget (a run whose ``final.pt`` already
+exists in ``--runs`` with the same budget is reused, so an interrupted grid
+continues); up to ``--jobs`` runs train at once, each in its own process with one
+torch thread. Each task is then evaluated by ``reff_evaluate``'s protocol and the
+report ``<output>/report.md`` gathers the tables and figures: learning curves
+(training success rate and return against steps, mean and min-max over seeds),
+success bars and timestep box plots.
+"""
+
+import argparse
+import csv
+import json
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from reff_policy.evaluate import (
+    evaluate_checkpoint, figures, loss_plateau, markdown_table, summarise)
+
+
+def run_folder(runs: Path, task: str, method: str, seed: int) -> Path:
+    """Return the folder reff_train writes a run to."""
+    return runs / f'{task}__{method}__{seed}'
+
+
+def finished(folder: Path, total_steps: int) -> bool:
+    """Tell whether a run with this budget already ended there."""
+    metrics = folder / 'metrics.csv'
+    if not (folder / 'final.pt').is_file() or not metrics.is_file():
+        return False
+    with open(metrics) as stream:
+        rows = list(csv.DictReader(stream))
+    return bool(rows) and int(rows[-1]['global_step']) >= total_steps
+
+
+def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> None:
+    """Train every run of the grid that has not finished, ``--jobs`` at a time."""
+    pending = [item for item in grid
+               if not finished(run_folder(args.runs, *item), args.total_steps)]
+    running: list[subprocess.Popen] = []
+    while pending or running:
+        while pending and len(running) < args.jobs:
+            task, method, seed = pending.pop(0)
+            command = [sys.executable, '-m', 'reff_policy.train', '--task', task[:-1],
+                       '--level', task[-1], '--method', method, '--seed', str(seed),
+                       '--total-steps', str(args.total_steps), '--output', str(args.runs),
+                       '--resume'] + args.train_args.split()
+            log = open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a')
+            print(f'training {task} {method} seed {seed}', flush=True)
+            running.append(subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT))
+        time.sleep(1.0)
+        for process in list(running):
+            if process.poll() is not None:
+                running.remove(process)
+                if process.returncode != 0:
+                    raise RuntimeError(f'a training run failed: {process.args}')
+
+
+def learning_curves(task: str, methods: list[str], seeds: list[int], runs: Path,
+                    output: Path) -> Path:
+    """Plot training success and return against steps (mean, min-max band over seeds)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, 2, figsize=(8, 3))
+    for method in methods:
+        curves = []
+        for seed in seeds:
+            with open(run_folder(runs, task, method, seed) / 'metrics.csv') as stream:
+                rows = list(csv.DictReader(stream))
+            curves.append([(int(r['global_step']), float(r['success_rate']),
+                            float(r['episode_return'])) for r in rows])
+        length = min(len(c) for c in curves)
+        data = np.array([c[:length] for c in curves])
+        steps = data[0, :, 0]
+        for axis, column, label in ((axes[0], 1, 'training success rate'),
+                                    (axes[1], 2, 'training return (r_ext)')):
+            values = data[:, :, column]
+            axis.plot(steps, np.nanmean(values, axis=0), label=method)
+            axis.fill_between(steps, np.nanmin(values, axis=0), np.nanmax(values, axis=0),
+                              alpha=0.2)
+            axis.set_xlabel('environment steps')
+            axis.set_ylabel(label)
+    axes[0].legend()
+    figure.tight_layout()
+    path = output / f'{task}_learning_curves.png'
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Train, evaluate and report the grid."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--tasks', nargs='+', default=['navigation1', 'fading1'])
+    parser.add_argument('--methods', nargs='+', default=['ppo', 'ppo_ent', 'reff'])
+    parser.add_argument('--seeds', nargs='+', type=int, default=[1, 2, 3])
+    parser.add_argument('--total-steps', type=int, default=2_000_000)
+    parser.add_argument('--episodes', type=int, default=200, help='evaluation episodes per run')
+    parser.add_argument('--jobs', type=int, default=2, help='runs trained at once')
+    parser.add_argument('--train-args', default='',
+                        help="more reff_train options, e.g. '--num-envs 4 --rollout-steps 200'")
+    parser.add_argument('--runs', type=Path, default=Path('runs'))
+    parser.add_argument('--output', type=Path, default=Path('results'))
+    args = parser.parse_args(argv)
+    args.runs.mkdir(parents=True, exist_ok=True)
+    args.output.mkdir(parents=True, exist_ok=True)
+    grid = [(t, m, s) for t in args.tasks for m in args.methods for s in args.seeds]
+    train_grid(grid, args)
+    report = [f'# Benchmark: {", ".join(args.tasks)}; methods {", ".join(args.methods)}; '
+              f'seeds {", ".join(map(str, args.seeds))}; {args.total_steps:,} steps per run\n',
+              f'Evaluation: {args.episodes} new episodes per run, deterministic mean actions '
+              f'(section 5).\n']
+    summary = {}
+    for task in args.tasks:
+        results, raw = {}, {}
+        for method in args.methods:
+            merged: dict[str, list] = {}
+            for seed in args.seeds:
+                folder = run_folder(args.runs, task, method, seed)
+                for key, values in evaluate_checkpoint(folder / 'final.pt',
+                                                       args.episodes).items():
+                    merged.setdefault(key, []).extend(values)
+            raw[method] = merged
+            per_seed = [loss_plateau(run_folder(args.runs, task, method, s) / 'metrics.csv')
+                        for s in args.seeds]
+            results[method] = dict(summarise(merged), checkpoints=len(args.seeds),
+                                   loss_plateau=per_seed)
+            print(f'{task} {method}: {results[method]}', flush=True)
+        folder = args.output / task
+        folder.mkdir(exist_ok=True)
+        curves = learning_curves(task, args.methods, args.seeds, args.runs, args.output)
+        report += [f'## {task}\n', markdown_table(results), f'![curves]({curves.name})\n']
+        for path in figures(results, raw, folder):
+            report.append(f'![{path.stem}]({task}/{path.name})\n')
+        summary[task] = results
+    (args.output / 'results.json').write_text(json.dumps(summary, indent=2))
+    (args.output / 'report.md').write_text('\n'.join(report))
+    print((args.output / 'report.md').read_text())
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
