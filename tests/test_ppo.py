@@ -170,6 +170,6 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
     # A finished grid is reused, not retrained.
     before = (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime
     assert main(['--tasks', 'fading0', '--methods', 'ppo', '--seeds', '1', '--total-steps',
-                 '256', '--episodes', '1', '--train-args', small, '--runs', str(tmp_path / 'runs'), '--output',
-                 str(tmp_path / 'again')]) == 0
+                 '256', '--episodes', '1', '--train-args', small,
+                 '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'again')]) == 0
     assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
