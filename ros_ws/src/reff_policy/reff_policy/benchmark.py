@@ -17,6 +17,7 @@ from pathlib import Path
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -83,9 +84,13 @@ def learning_curves(task: str, methods: list[str], seeds: list[int], runs: Path,
         for axis, column, label in ((axes[0], 1, 'training success rate'),
                                     (axes[1], 2, 'training return (r_ext)')):
             values = data[:, :, column]
-            axis.plot(steps, np.nanmean(values, axis=0), label=method)
-            axis.fill_between(steps, np.nanmin(values, axis=0), np.nanmax(values, axis=0),
-                              alpha=0.2)
+            with warnings.catch_warnings():
+                # Updates in which no episode ended have no figures (NaN) in any seed.
+                warnings.simplefilter('ignore', RuntimeWarning)
+                low, mean, high = (np.nanmin(values, axis=0), np.nanmean(values, axis=0),
+                                   np.nanmax(values, axis=0))
+            axis.plot(steps, mean, label=method)
+            axis.fill_between(steps, low, high, alpha=0.2)
             axis.set_xlabel('environment steps')
             axis.set_ylabel(label)
     axes[0].legend()
