@@ -102,3 +102,22 @@ def test_bad_vicinity_on_the_fast_path_names_the_problem():
     frame[0, 2, 5] = 1.5
     with pytest.raises(ValueError, match=r'\[0, 1\]'):
         reward.evaluate(frame)
+
+
+def test_step_one_equals_step():
+    rng = np.random.default_rng(9)
+    frames = np.where(rng.random((30, 1, 4, 32)) < 0.8, 0.0, rng.random((30, 1, 4, 32)))
+    batch = EffectiveResistanceReward(RewardConfig(CATEGORIES))
+    lean = EffectiveResistanceReward(RewardConfig(CATEGORIES))
+    batch.reset(frames[0])
+    lean.reset(frames[0])
+    for frame in frames[1:]:
+        step = batch.step(frame, extrinsic=np.array([0.25]))
+        intrinsic, total, resistance, kappa, visible = lean.step_one(frame[0], 0.25)
+        assert (intrinsic, total, resistance, kappa, visible) == (
+            step.intrinsic[0], step.total[0], step.metrics.resistance[0], step.metrics.kappa[0],
+            step.metrics.goal_visible[0])
+    with pytest.raises(ValueError, match='finite'):
+        lean.step_one(frames[1, 0], float('nan'))
+    with pytest.raises(ValueError, match='one environment'):
+        EffectiveResistanceReward(RewardConfig(CATEGORIES), num_envs=2).step_one(frames[1, 0])

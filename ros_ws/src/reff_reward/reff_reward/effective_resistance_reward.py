@@ -150,6 +150,8 @@ class EffectiveResistanceReward:
         self._tracker = IntrinsicRewardTracker(num_envs, config.weights.beta)
         self._envs = num_envs
         self._shape = (num_envs, len(config.categories), self.bearings.shape[-1])
+        self._extrinsic = np.zeros(1)
+        self._out = np.empty((5, 1))
         graph = config.graph
         self._params = np.array([
             graph.tau, graph.max_dist, graph.weight_floor, config.weights.beta,
@@ -234,3 +236,26 @@ class EffectiveResistanceReward:
             # Let the checked path say exactly what is wrong.
             build_graph_batch(vicinity, self.bearings, self.config.goal_index, self.config.graph)
         return RewardStep(out[0], out[1], GraphMetrics(out[2], out[4], out[3] > 0.0, None))
+
+    def step_one(self, vicinity: np.ndarray, extrinsic: float = 0.0
+                 ) -> tuple[float, float, float, float, bool]:
+        """Step a single environment: (r_int, r_total, R_eff, kappa, goal visible).
+
+        The lean path of :meth:`step` for ``num_envs == 1`` (a per-step wrapper): no
+        arrays are allocated. ``vicinity`` is (C, B), C-contiguous float64.
+        """
+        if self._envs != 1:
+            raise ValueError(f'step_one is for one environment; this reward has {self._envs}')
+        if vicinity.shape != self._shape[1:] or vicinity.dtype != np.float64 or not (
+                vicinity.flags.c_contiguous):
+            vicinity = self._check_shape(np.asarray(vicinity)[None])[0]
+        self._extrinsic[0] = extrinsic
+        status = _reward_step(vicinity[None], self._cos, self._sin, self._params,
+                              self._extrinsic, self._tracker.state, self._out)
+        if status == _EXTRINSIC_NOT_FINITE:
+            raise ValueError(f'extrinsic must be a finite reward, got {extrinsic!r}')
+        if status != VICINITY_OK:
+            build_graph_batch(vicinity[None], self.bearings, self.config.goal_index,
+                              self.config.graph)
+        out = self._out[:, 0]
+        return float(out[0]), float(out[1]), float(out[2]), float(out[4]), bool(out[3] > 0.0)

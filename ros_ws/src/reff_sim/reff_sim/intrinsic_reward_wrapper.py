@@ -61,11 +61,11 @@ class EffectiveResistanceRewardWrapper(gymnasium.Wrapper):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Step the env and return r_ext + alpha * r_int as the reward."""
         observation, reward, terminated, truncated, info = self.env.step(action)
-        result = self.reward_core.step(self._lidar(observation), np.array([reward]))
-        info.update(r_ext=reward, r_int=float(result.intrinsic[0]),
-                    r_eff=float(result.metrics.resistance[0]),
-                    kappa=float(result.metrics.kappa[0]))
-        return observation, float(result.total[0]), terminated, truncated, info
+        # From the observation itself (float32), as the vector wrapper and the nodes see it.
+        intrinsic, total, resistance, kappa, _ = self.reward_core.step_one(
+            self._lidar(observation)[0], reward)
+        info.update(r_ext=reward, r_int=intrinsic, r_eff=resistance, kappa=kappa)
+        return observation, total, terminated, truncated, info
 
 
 class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
