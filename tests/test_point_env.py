@@ -210,3 +210,17 @@ def test_natural_lidar_env():
     assert lidar.max() > 0.0 and lidar.max() <= 1.0
     assert math.isclose(env.bearings[1], 2 * math.pi / 32)
     env.close()
+
+
+def test_a_blocked_layout_starts_over():
+    from reff_sim.tasks import LayoutError, sample_layout, task_spec
+
+    spec = task_spec('navigation', 2)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        agent, layout, goal = sample_layout(spec, rng, tries=20)
+        points = [agent[:2]] + [row[:2] for rows in layout for row in rows]
+        gaps = [np.hypot(*(a - b)) for i, a in enumerate(points) for b in points[i + 1:]]
+        assert min(gaps) >= 0.36  # the smallest pair of keepouts (hazards, 0.18 each)
+    with pytest.raises(LayoutError, match='attempts'):
+        sample_layout(spec, rng, tries=1, layouts=2)

@@ -155,14 +155,28 @@ def scenery_boxes() -> list[tuple[float, float, float]]:
              2 * math.pi * k / 19) for k in range(19)]
 
 
-def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000
-                  ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
-    """Draw a layout with keepout rejection.
+class LayoutError(RuntimeError):
+    """A layout could not be placed within its tries."""
+
+
+def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000,
+                  layouts: int = 100) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Draw a layout with keepout rejection, starting over when the first objects block the rest.
 
     :returns: (agent x, y, yaw), per ObjectSpec an array (count, 3) of x, y, yaw,
         and for 'zone' goals the goal's (x, y) (for 'button' goals, the goal is
         object 0 of the first spec and this is its position).
     """
+    for _ in range(layouts):
+        try:
+            return _sample_once(spec, rng, tries)
+        except LayoutError:
+            continue
+    raise LayoutError(f'could not lay out {spec.name} in {layouts} attempts')
+
+
+def _sample_once(spec: TaskSpec, rng: np.random.Generator, tries: int
+                 ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     placed: list[tuple[float, float, float]] = []
 
     def place(keepout: float) -> tuple[float, float]:
@@ -171,7 +185,7 @@ def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000
             if all(math.hypot(x - px, y - py) >= keepout + pk for px, py, pk in placed):
                 placed.append((x, y, keepout))
                 return x, y
-        raise RuntimeError(f'could not place an object in {spec.name} after {tries} tries')
+        raise LayoutError(f'could not place an object in {spec.name} after {tries} tries')
 
     agent_x, agent_y = place(AGENT_KEEPOUT)
     agent = np.array([agent_x, agent_y, rng.uniform(0.0, 2 * math.pi)])
