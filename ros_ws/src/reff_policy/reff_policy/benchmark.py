@@ -101,6 +101,16 @@ def learning_curves(task: str, methods: list[str], seeds: list[int], runs: Path,
     return path
 
 
+def per_seed_table(results: dict[str, dict]) -> str:
+    """Return success and median timesteps of each seed, for the spread."""
+    lines = ['| method | seed | success % | timesteps median |', '|---|---|---|---|']
+    for method, figures_of in results.items():
+        for seed, values in figures_of['per_seed'].items():
+            lines.append(f'| {method} | {seed} | {values["success_rate"]:.1f} | '
+                         f'{values["timesteps_median"]:.0f} |')
+    return '\n'.join(lines) + '\n'
+
+
 def main(argv: list[str] | None = None) -> int:
     """Train, evaluate and report the grid."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
@@ -128,21 +138,25 @@ def main(argv: list[str] | None = None) -> int:
         results, raw = {}, {}
         for method in args.methods:
             merged: dict[str, list] = {}
+            per_seed = {}
             for seed in args.seeds:
                 folder = run_folder(args.runs, task, method, seed)
-                for key, values in evaluate_checkpoint(folder / 'final.pt',
-                                                       args.episodes).items():
+                records = evaluate_checkpoint(folder / 'final.pt', args.episodes)
+                per_seed[seed] = {'success_rate': 100.0 * float(np.mean(records['success'])),
+                                  'timesteps_median': float(np.median(records['timesteps']))}
+                for key, values in records.items():
                     merged.setdefault(key, []).extend(values)
             raw[method] = merged
-            per_seed = [loss_plateau(run_folder(args.runs, task, method, s) / 'metrics.csv')
+            plateaus = [loss_plateau(run_folder(args.runs, task, method, s) / 'metrics.csv')
                         for s in args.seeds]
             results[method] = dict(summarise(merged), checkpoints=len(args.seeds),
-                                   loss_plateau=per_seed)
+                                   loss_plateau=plateaus, per_seed=per_seed)
             print(f'{task} {method}: {results[method]}', flush=True)
         folder = args.output / task
         folder.mkdir(exist_ok=True)
         curves = learning_curves(task, args.methods, args.seeds, args.runs, args.output)
-        report += [f'## {task}\n', markdown_table(results), f'![curves]({curves.name})\n']
+        report += [f'## {task}\n', markdown_table(results), '', per_seed_table(results),
+                   f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')
         summary[task] = results
