@@ -2,6 +2,7 @@
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, Vector3Stamped
 import numpy as np
 import pytest
@@ -21,7 +22,7 @@ from reff_reward.graph import GraphConfig
 from reff_reward.reward_node import RewardNode
 from reff_reward.scan_model import scan_to_vicinity
 from reff_sim.point_env import PointTaskEnv
-from reff_sim.sim_node import SimNode
+from reff_sim.sim_node import read_record, SimNode
 from ros_helpers import Probe, ros_context, spin_until
 
 CATEGORIES = ['buttons', 'goal', 'hazards', 'gremlins']
@@ -46,6 +47,7 @@ def test_lockstep_topics_match_the_in_process_env_and_reward():
         probe = Probe(context)
         outputs = probe.listen(Vector3Stamped, 'reff/reward', qos.LOCKSTEP)
         scans = probe.listen(LaserScan, 'scan/goal', qos.LOCKSTEP)
+        records = probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
         driver = Node('driver', context=context)
         commands = driver.create_publisher(Twist, 'cmd_vel', qos.LOCKSTEP)
         executor = SingleThreadedExecutor(context=context)
@@ -59,6 +61,11 @@ def test_lockstep_topics_match_the_in_process_env_and_reward():
             commands.publish(command)
             assert spin_until(executor, lambda: len(outputs) == k + 2), f'step {k}'
         assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
+        assert spin_until(executor, lambda: len(records) == steps + 1)
+        steps_seen = [read_record(m) for m in records]
+        assert steps_seen[0]['episode_start'] and steps_seen[0]['step'] == 0
+        assert [r['step'] for r in steps_seen] == list(range(steps + 1))
+        assert all(isinstance(r['r_ext'], float) for r in steps_seen)
         topic_r_int = [m.vector.y for m in outputs]
         topic_goal = [scan_to_vicinity(scan_ranges(s), s.angle_min, s.angle_increment,
                                        s.range_min, s.range_max).values for s in scans]

@@ -40,7 +40,6 @@ import math
 
 import numpy as np
 
-from reff_reward.effective_resistance import laplacian
 from reff_reward.graph_kernels import (
     build_graphs, fiedler_values, grounded_resistance, label_segments, VICINITY_NOT_FINITE,
     VICINITY_OK)
@@ -128,10 +127,6 @@ class GraphBatch:
     def goal_visible(self) -> np.ndarray:
         """(E,) bool: the goal node exists."""
         return self.valid[:, -1]
-
-    def laplacians(self) -> np.ndarray:
-        """Return the (E, N, N) un-normalized Laplacians."""
-        return laplacian(self.weights)
 
     def effective_resistance(self) -> np.ndarray:
         """Return R_eff(agent, goal) per environment; inf where the goal is not visible."""

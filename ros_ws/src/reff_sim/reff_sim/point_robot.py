@@ -29,7 +29,6 @@ from reff_sim.pybullet_world import PyBulletWorld, ROBOT_GROUP
 
 GRAVITY = 9.81
 MAGNETIC_FIELD = (0.0, -0.5, 0.0)
-SENSOR_NAMES = ('accelerometer', 'velocimeter', 'gyro', 'magnetometer')
 SENSOR_LIMITS = tuple(np.repeat([16.0 * GRAVITY, 10.0, 20.0, 1.0], 3).tolist())
 """Each sensor saturates at these magnitudes (a 16 g accelerometer; the others are never
 reached by the Point robot): collisions can briefly demand more acceleration."""
@@ -108,11 +107,6 @@ class PointRobot:
         self._acceleration = ((velocity[0] - self._velocity[0]) / dt,
                               (velocity[1] - self._velocity[1]) / dt)
         self._velocity = velocity
-
-    @property
-    def planar_velocity(self) -> np.ndarray:
-        """Return (vx, vy, yaw rate) in the world frame."""
-        return np.array(self._velocity)
 
     def write_sensors(self, out: np.ndarray) -> None:
         """Write the 12 sensor values (accelerometer, velocimeter, gyro, magnetometer) to out."""

@@ -109,15 +109,6 @@ class PyBulletWorld:
         """Tell whether :meth:`close` was called."""
         return self._client is None
 
-    @contextmanager
-    def no_rendering(self) -> Iterator[None]:
-        """Suspend rendering while building (a no-op in DIRECT mode, kept for GUI use)."""
-        self.client.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 0)
-        try:
-            yield
-        finally:
-            self.client.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 1)
-
     def add_body(self, shape: str, size: Sequence[float], height: float, mass: float,
                  group: int, solid: bool, seen_by_rays: bool = True) -> int:
         """Create an upright body and return its id.
