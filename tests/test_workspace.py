@@ -86,19 +86,25 @@ def installed_env(install: Path) -> dict[str, str]:
 
 @pytest.mark.parametrize('package, executable, banner', [
     ('reff_sim', 'sim_node', 'navigation1 seed 0'),
-    ('reff_reward', 'reward_node', None),
+    ('reff_reward', 'reward_node', 'listening on scan/'),
 ])
 def test_installed_nodes_start_and_stop_cleanly(colcon_install, package, executable, banner):
     path = colcon_install / package / 'lib' / package / executable
     process = subprocess.Popen([str(path)], env=installed_env(colcon_install),
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    time.sleep(6.0)
-    assert process.poll() is None, process.communicate()[0]
+    # Wait for the node's start-up line (the first start compiles its kernels).
+    lines = []
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and process.poll() is None:
+        line = process.stdout.readline()
+        lines.append(line)
+        if banner in line:
+            break
+    assert process.poll() is None, ''.join(lines)
     process.send_signal(signal.SIGINT)
     output, _ = process.communicate(timeout=30)
-    assert process.returncode == 0, output
-    if banner:
-        assert banner in output
+    assert process.returncode == 0, ''.join(lines) + output
+    assert any(banner in line for line in lines)
 
 
 def test_installed_stack_runs_and_stops(colcon_install):

@@ -122,6 +122,9 @@ class RewardNode(Node):
         self._warm_up()
         self._prune_timer = self.create_timer(0.05, self._prune_callback)
         self._diagnostics_timer = self.create_timer(1.0, self._diagnostics_callback)
+        goal = config.goal_category or 'goal_point'
+        self.get_logger().info(f'listening on scan/{{{",".join(config.categories)}}}, goal from '
+                               f'{goal}')
 
     def _declare_parameters(self) -> RewardNodeConfig:
         def read_only(text: str, **extra: object) -> ParameterDescriptor:
