@@ -28,13 +28,12 @@ from reff_reward import qos
 from reff_reward.conversions import scan_problem, scan_ranges, time_to_ns, vector3_array
 from reff_reward.discovery import spin_node
 from reff_reward.scan_model import scan_to_vicinity
+from reff_sim.point_robot import PointRobotConfig
+from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT
 
-MAX_SPEED = 1.5
-"""m/s at full throttle (reff_sim.point_robot.PointRobotConfig.max_speed)."""
-MAX_YAW_RATE = 3.0
-"""rad/s at full steering (PointRobotConfig.max_yaw_rate)."""
-MAGNETIC_TESLA_PER_UNIT = 1e-4
-"""How reff_sim's sim_node scales its magnetometer into tesla."""
+# The action scale and magnetometer unit are the simulator's, so a policy trained in it
+# reads and drives the topics exactly as it read and drove the env.
+ROBOT = PointRobotConfig()
 
 
 class PolicyNode(Node):
@@ -120,8 +119,8 @@ class PolicyNode(Node):
             return
         action = self.model.act_deterministic(torch.from_numpy(observation)[None])[0].numpy()
         command = Twist()
-        command.linear.x = float(action[0]) * MAX_SPEED
-        command.angular.z = float(action[1]) * MAX_YAW_RATE
+        command.linear.x = float(action[0]) * ROBOT.max_speed
+        command.angular.z = float(action[1]) * ROBOT.max_yaw_rate
         self._cmd_publisher.publish(command)
         self.actions_sent += 1
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from reff_policy.actor_critic import ActorCritic
-from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
 from reff_policy.config import parser_for, TrainConfig
 from reff_policy.ppo import (
     bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
@@ -98,9 +98,8 @@ class Trainer:
         path = self.folder / 'checkpoint.pt'
         if not path.is_file():
             return False
-        payload = torch.load(path, map_location='cpu', weights_only=True)
-        self.model.load_state_dict(payload['state_dict'])
-        extra = payload['extra']
+        model, _, extra = load_checkpoint(path)
+        self.model.load_state_dict(model.state_dict())
         self.optimizer.load_state_dict(extra['optimizer'])
         self.update, self.global_step = int(extra['update']), int(extra['global_step'])
         self.episodes = int(extra['episodes'])

@@ -182,10 +182,11 @@ class RewardNode(Node):
         probe.step(empty, goal_override=override, keep_graphs=True)
         scan_to_vicinity(np.ones(4), 0.0, 0.1, 0.0, 2.0, 1.0)
 
-    def _reward_config(self, config: RewardNodeConfig, max_dist: float = 1.0) -> RewardConfig:
+    def _reward_config(self, config: RewardNodeConfig, max_dist: float = 1.0,
+                       wrap: bool = False) -> RewardConfig:
         return RewardConfig(
             categories=config.categories, goal_category=config.goal_category or None,
-            graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=False),
+            graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=wrap),
             weights=RewardWeights(alpha=config.alpha, beta=config.beta),
             compute_kappa=config.compute_kappa)
 
@@ -323,12 +324,8 @@ class RewardNode(Node):
         self.counts['invalid_readings'] += invalid
         key = (geometry.pop(), max_dist)
         if self._reward is None or key != self._geometry:
-            reward_config = RewardConfig(
-                categories=config.categories, goal_category=config.goal_category or None,
-                graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=full_circle),
-                weights=RewardWeights(alpha=config.alpha, beta=config.beta),
-                compute_kappa=config.compute_kappa)
-            self._reward = EffectiveResistanceReward(reward_config, 1, bearings=bearings)
+            self._reward = EffectiveResistanceReward(
+                self._reward_config(config, max_dist, full_circle), 1, bearings=bearings)
             self._geometry = key
             start = True
         vicinity = values[None]

@@ -218,9 +218,14 @@ class PointTaskEnv(gymnasium.Env):
         self.world.close()
 
     # ----------------------------------------------------------------- internals
-    def _move_obstacles(self, time: float) -> None:
+    @staticmethod
+    def _circling_offset(time: float) -> tuple[float, float]:
+        """Return where moving obstacles are relative to their spawn at ``time``."""
         phase = MOVING_RATE * time
-        dx, dy = MOVING_RADIUS * math.sin(phase), MOVING_RADIUS * math.cos(phase)
+        return MOVING_RADIUS * math.sin(phase), MOVING_RADIUS * math.cos(phase)
+
+    def _move_obstacles(self, time: float) -> None:
+        dx, dy = self._circling_offset(time)
         for objects, bodies, spawn in zip(self.spec_task.objects, self._bodies, self._spawn):
             if objects.moving:
                 for body, (x, y) in zip(bodies, spawn.tolist()):
@@ -228,8 +233,7 @@ class PointTaskEnv(gymnasium.Env):
 
     def _read_objects(self) -> None:
         """Refresh the positions of the objects that move (pushed or circling)."""
-        phase = MOVING_RATE * self._time
-        dx, dy = MOVING_RADIUS * math.sin(phase), MOVING_RADIUS * math.cos(phase)
+        dx, dy = self._circling_offset(self._time)
         positions = self._positions
         for objects, bodies, spawn, index in zip(self.spec_task.objects, self._bodies,
                                                  self._spawn, self._starts):
