@@ -12,7 +12,7 @@ import pytest
 
 from conftest import REPO
 
-PACKAGES = ['reff_policy', 'reff_reward', 'reff_sim']
+PACKAGES = ['reff_bags', 'reff_policy', 'reff_reward', 'reff_sim']
 SOURCE = REPO / 'ros_ws' / 'src'
 
 

@@ -43,15 +43,12 @@ from std_msgs.msg import Bool, ColorRGBA, Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
 from reff_reward import qos
-from reff_reward.conversions import (
-    ns_to_time, point_polar, scan_problem, scan_ranges, time_to_ns)
+from reff_reward.conversions import ns_to_time, scan_problem, scan_ranges, time_to_ns
 from reff_reward.discovery import spin_node
-from reff_reward.effective_resistance_reward import (
-    EffectiveResistanceReward, GraphMetrics, RewardConfig)
-from reff_reward.graph import GraphConfig, LidarGraph
-from reff_reward.intrinsic_reward import RewardWeights
-from reff_reward.scan_model import (
-    beam_bearings, is_full_circle, ranges_to_vicinity, scan_to_vicinity, vicinity_from_distance)
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
+from reff_reward.graph import LidarGraph
+from reff_reward.scan_model import scan_to_vicinity
+from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
 
 RUNTIME_PARAMETERS = ('tau', 'alpha', 'beta')
 """Parameters applied while running (they rebuild the reward and restart r_int)."""
@@ -112,8 +109,7 @@ class RewardNode(Node):
         self._records: dict[int, bool] = {}
         self._last_stamp = [-1] * len(config.categories)
         self._goal_point: tuple[Point, str] | None = None
-        self._reward: EffectiveResistanceReward | None = None
-        self._geometry: tuple | None = None
+        self._reward = ScanSetReward(self._settings(config))
         self.counts: Counter = Counter()
         self.reasons: Counter = Counter()
         self.compute_seconds = 0.0
@@ -169,12 +165,13 @@ class RewardNode(Node):
                   for name, default, descriptor in specs}
         values['categories'] = tuple(values['categories'])
         config = RewardNodeConfig(**values)
-        self._reward_config(config)  # raises ValueError on a bad combination
+        self._settings(config).reward_config()  # raises ValueError on a bad combination
         return config
 
     def _warm_up(self) -> None:
         """Load the compiled kernels now, so the first scan is not slow (or timed)."""
-        probe = EffectiveResistanceReward(self._reward_config(self.config), 1, num_bins=8)
+        probe = EffectiveResistanceReward(self._settings(self.config).reward_config(), 1,
+                                          num_bins=8)
         empty = np.zeros((1, len(self.config.categories), 8))
         override = None if self.config.goal_category else np.zeros((1, 2))
         probe.reset(empty, goal_override=override, keep_graphs=True)
@@ -182,13 +179,12 @@ class RewardNode(Node):
         probe.step(empty, goal_override=override, keep_graphs=True)
         scan_to_vicinity(np.ones(4), 0.0, 0.1, 0.0, 2.0, 1.0)
 
-    def _reward_config(self, config: RewardNodeConfig, max_dist: float = 1.0,
-                       wrap: bool = False) -> RewardConfig:
-        return RewardConfig(
-            categories=config.categories, goal_category=config.goal_category or None,
-            graph=GraphConfig(tau=config.tau, max_dist=max_dist, wrap=wrap),
-            weights=RewardWeights(alpha=config.alpha, beta=config.beta),
-            compute_kappa=config.compute_kappa)
+    @staticmethod
+    def _settings(config: RewardNodeConfig) -> ScanSetSettings:
+        return ScanSetSettings(
+            categories=config.categories, goal_category=config.goal_category, tau=config.tau,
+            alpha=config.alpha, beta=config.beta, max_dist=config.max_dist,
+            num_bins=config.num_bins, compute_kappa=config.compute_kappa)
 
     # ---------------------------------------------------------------- callbacks
     def _parameters_callback(self, parameters: list) -> SetParametersResult:
@@ -202,13 +198,12 @@ class RewardNode(Node):
         values = dict(self.config.__dict__, **changes)
         try:
             candidate = RewardNodeConfig(**values)
-            self._reward_config(candidate)
+            reward = ScanSetReward(self._settings(candidate))
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
         self.config = candidate
         # The next observation starts a fresh r_int history under the new values.
-        self._reward = None
-        self._geometry = None
+        self._reward = reward
         self.get_logger().info(f'applied {changes}; r_int restarts from the next scan')
         return SetParametersResult(successful=True)
 
@@ -300,53 +295,20 @@ class RewardNode(Node):
         self._publish(stamp, entry['scans'][0].header.frame_id, *result)
 
     def _evaluate(self, scans: dict, start: bool) -> tuple[GraphMetrics, float]:
-        config = self.config
-        ordered = [scans[c] for c in range(len(config.categories))]
-        geometry = {(len(s.ranges), s.angle_min, s.angle_increment) for s in ordered}
-        if len(geometry) != 1:
-            raise ValueError('scans of one stamp differ in beam count or angles')
-        first = ordered[0]
-        max_dist = config.max_dist or first.range_max
-        if config.num_bins == 0 and len({(s.range_min, s.range_max) for s in ordered}) == 1:
-            # One call for every category when the scans share their geometry (the usual case).
-            stacked = np.stack([scan_ranges(s) for s in ordered])
-            values, invalid, _ = ranges_to_vicinity(stacked, first.range_min, first.range_max,
-                                                    max_dist)
-            bearings = beam_bearings(len(first.ranges), first.angle_min, first.angle_increment)
-            full_circle = is_full_circle(len(first.ranges), first.angle_increment)
-        else:
-            sensed = [scan_to_vicinity(scan_ranges(s), s.angle_min, s.angle_increment,
-                                       s.range_min, s.range_max, max_dist, config.num_bins or None)
-                      for s in ordered]
-            values = np.stack([v.values for v in sensed])
-            invalid = sum(v.invalid_count for v in sensed)
-            bearings, full_circle = sensed[0].bearings, sensed[0].full_circle
-        self.counts['invalid_readings'] += invalid
-        key = (geometry.pop(), max_dist)
-        if self._reward is None or key != self._geometry:
-            self._reward = EffectiveResistanceReward(
-                self._reward_config(config, max_dist, full_circle), 1, bearings=bearings)
-            self._geometry = key
-            start = True
-        vicinity = values[None]
-        override = None
-        if not config.goal_category:
-            override = np.zeros((1, 2))
-            if self._goal_point is not None and self._goal_point[1] in ('', first.header.frame_id):
-                distance, bearing = point_polar(self._goal_point[0])
-                override[0] = (float(vicinity_from_distance(distance, max_dist)), bearing)
+        readings = [ScanReading(scan_ranges(s), s.angle_min, s.angle_increment, s.range_min,
+                                s.range_max) for s in (scans[c] for c in range(len(scans)))]
+        goal_point = None
+        if self._goal_point is not None and self._goal_point[1] in (
+                '', scans[0].header.frame_id):
+            goal_point = (self._goal_point[0].x, self._goal_point[0].y)
         # Graph markers cost more than the reward: build them only for a listener.
-        keep = (config.publish_graph and time.monotonic() >= self._next_graph
+        keep = (self.config.publish_graph and time.monotonic() >= self._next_graph
                 and self._graph_publisher.get_subscription_count() > 0)
         if keep:
-            self._next_graph = time.monotonic() + 1.0 / config.graph_rate
-        if start:
-            metrics = self._reward.reset(vicinity, goal_override=override, keep_graphs=keep)
-            intrinsic = 0.0
-        else:
-            step = self._reward.step(vicinity, goal_override=override, keep_graphs=keep)
-            metrics, intrinsic = step.metrics, float(step.intrinsic[0])
-        return metrics, intrinsic
+            self._next_graph = time.monotonic() + 1.0 / self.config.graph_rate
+        result = self._reward.evaluate(readings, start, goal_point, keep_graphs=keep)
+        self.counts['invalid_readings'] += result.invalid_readings
+        return result.metrics, result.intrinsic
 
     def _publish(self, stamp: int, frame_id: str, metrics: GraphMetrics,
                  intrinsic: float) -> None:

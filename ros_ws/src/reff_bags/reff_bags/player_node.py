@@ -1,0 +1,226 @@
+"""
+player_node: publish a bag's topics at the rate they were recorded, with ``/clock``.
+
+Plays any rosbag2 MCAP bag (ours, ``ros2 bag record``'s, rosbags' conversions of
+ROS 1 bags). Each topic is offered the QoS its publishers offered when recorded
+(``qos_override`` forces ``reliable`` or ``best_effort``), and messages are
+published as the recorded CDR bytes, undecoded. Options: ``rate`` (a factor on
+the recorded timing), ``loop``, ``start_offset`` (seconds into the bag),
+``remap`` (``from:=to`` pairs), ``topics`` (a subset), ``delay`` and
+``wait_for_subscribers`` before the first message. ``/clock`` carries the bag's
+time (the recorded ``/clock`` topic is then not replayed). A damaged bag plays
+up to the damage, then the node says what was wrong and exits non-zero.
+
+    reff_play BAG [--rate 2] [--loop] [--start-offset 5] [--remap /scan:=/scan/obstacles]
+    ros2 run reff_bags player_node --ros-args -p bag:=bags/run1
+"""
+
+import argparse
+from pathlib import Path
+import sys
+import time
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from reff_bags.bag_reader import BagReader
+from reff_bags.message_definitions import message_class
+from reff_bags.qos_profiles import playback_profile
+from reff_reward import qos
+from reff_reward.conversions import ns_to_time
+from reff_reward.discovery import localhost_by_default
+
+CLOCK_TOPIC = '/clock'
+
+
+def parse_remaps(pairs: list[str]) -> dict[str, str]:
+    """Return ``{from: to}`` of ``from:=to`` strings; ValueError for a malformed one."""
+    remaps = {}
+    for pair in pairs:
+        if not pair:
+            continue
+        source, separator, target = pair.partition(':=')
+        if not separator or not source or not target:
+            raise ValueError(f'a remap is FROM:=TO, got {pair!r}')
+        remaps[source] = target
+    return remaps
+
+
+class PlayerNode(Node):
+    """Publishes one bag's messages on their recorded schedule."""
+
+    def __init__(self, **kwargs: object) -> None:
+        """Declare parameters, open the bag and create a publisher per topic."""
+        super().__init__('player_node', **kwargs)
+
+        def parameter(name: str, default: object, text: str, **ranges: object) -> object:
+            return self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=True, **ranges)).value
+
+        self.bag = Path(parameter('bag', '', 'bag folder or .mcap file to play'))
+        self.rate = parameter('rate', 1.0, 'playback speed factor', floating_point_range=[
+            FloatingPointRange(from_value=0.01, to_value=1000.0)])
+        self.loop = parameter('loop', False, 'start over at the end')
+        self.start_offset = parameter('start_offset', 0.0, 'seconds into the bag to start at',
+                                      floating_point_range=[FloatingPointRange(
+                                          from_value=0.0, to_value=1e9)])
+        remaps = parse_remaps(parameter('remap', [''], 'topic remaps, FROM:=TO'))
+        chosen = {t for t in parameter('topics', [''], 'topics to play; empty: all') if t}
+        self.publish_clock = parameter('clock', True, 'publish /clock with the bag time')
+        self.delay = parameter('delay', 0.0, 'seconds to wait before playing',
+                               floating_point_range=[FloatingPointRange(
+                                   from_value=0.0, to_value=3600.0)])
+        self.wait_for_subscribers = parameter(
+            'wait_for_subscribers', False, 'wait until every topic has a subscriber')
+        self.wait_timeout = parameter('wait_timeout', 10.0, 'longest wait for subscribers, s')
+        override = parameter('qos_override', '', "'', 'reliable' or 'best_effort'")
+        if override not in ('', 'reliable', 'best_effort'):
+            raise ValueError(f"qos_override must be '', 'reliable' or 'best_effort', got "
+                             f'{override!r}')
+        if not str(self.bag) or str(self.bag) == '.':
+            raise ValueError('the bag parameter is required')
+        self.reader = BagReader(self.bag)
+        if not self.reader.topics:
+            list(self.reader.messages())  # a bag without metadata: learn its channels
+            self.reader = BagReader(self.bag)
+        self._publishers = {}
+        for name, topic in sorted(self.reader.topics.items()):
+            if chosen and name not in chosen:
+                continue
+            if self.publish_clock and name == CLOCK_TOPIC:
+                continue
+            try:
+                message_type = message_class(topic.type_name)
+            except (ValueError, ImportError, AttributeError) as error:
+                self.get_logger().warning(f'not playing {name} ({topic.type_name}): {error}')
+                continue
+            profile = playback_profile(topic.offered_qos_profiles)
+            if override:
+                profile.reliability = ReliabilityPolicy[override.upper()]
+            self._publishers[name] = self.create_publisher(
+                message_type, remaps.get(name, name), profile)
+        self._clock = (self.create_publisher(Clock, CLOCK_TOPIC, qos.RELIABLE)
+                       if self.publish_clock else None)
+        self.published = 0
+        self.get_logger().info(
+            f'playing {self.bag}: {len(self._publishers)} topics at {self.rate:g}x'
+            + (', looping' if self.loop else ''))
+
+    def _sleep_until(self, deadline: float) -> None:
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return
+            rclpy.spin_once(self, timeout_sec=min(remaining, 0.02))
+
+    def _wait_for_subscribers(self) -> None:
+        deadline = time.monotonic() + self.wait_timeout
+        while time.monotonic() < deadline:
+            if all(p.get_subscription_count() > 0 for p in self._publishers.values()):
+                return
+            rclpy.spin_once(self, timeout_sec=0.05)
+        lonely = [n for n, p in self._publishers.items() if p.get_subscription_count() == 0]
+        self.get_logger().warning(f'playing without subscribers on {", ".join(lonely)}')
+
+    def play(self) -> int:
+        """Play the bag (repeatedly with ``loop``); return 0, or 1 if it is damaged."""
+        if self.delay:
+            self._sleep_until(time.monotonic() + self.delay)
+        if self.wait_for_subscribers:
+            self._wait_for_subscribers()
+        while rclpy.ok():
+            self._play_once()
+            if self.reader.damage:
+                self.get_logger().error(self.reader.damage)
+                return 1
+            if not self.loop:
+                break
+            self.reader = BagReader(self.bag)
+        self.get_logger().info(f'played {self.published} messages')
+        return 0
+
+    def _play_once(self) -> None:
+        first_ns = None
+        start_wall = time.monotonic()
+        offset_ns = int(self.start_offset * 1e9)
+        last_clock = -1
+        for message in self.reader.messages(set(self._publishers)):
+            if first_ns is None:
+                first_ns = message.log_time_ns
+            bag_ns = message.log_time_ns - first_ns
+            if bag_ns < offset_ns:
+                continue
+            self._sleep_until(start_wall + (bag_ns - offset_ns) * 1e-9 / self.rate)
+            if self._clock is not None and message.log_time_ns > last_clock:
+                self._clock.publish(Clock(clock=ns_to_time(message.log_time_ns)))
+                last_clock = message.log_time_ns
+            self._publishers[message.topic].publish(message.data)
+            self.published += 1
+            if not rclpy.ok():
+                return
+
+
+def run_player(args: list[str] | None = None,
+               overrides: list[Parameter] | None = None) -> int:
+    """Play until the bag ends or Ctrl-C; 0 when it played, 1 if damaged, 2 if unusable."""
+    localhost_by_default()
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PlayerNode(parameter_overrides=overrides or [])
+        code = node.play()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        print(f'player_node: {error}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the player node (``ros2 run reff_bags player_node``)."""
+    sys.exit(run_player(args))
+
+
+def play_main(argv: list[str] | None = None) -> None:
+    """``reff_play``: the player with ros2-bag-like options."""
+    parser = argparse.ArgumentParser(prog='reff_play', description=__doc__.strip()
+                                     .splitlines()[0].split(': ', 1)[1])
+    parser.add_argument('bag', help='bag folder or .mcap file')
+    parser.add_argument('-r', '--rate', type=float, default=1.0, help='speed factor')
+    parser.add_argument('-l', '--loop', action='store_true', help='start over at the end')
+    parser.add_argument('--start-offset', type=float, default=0.0, help='seconds into the bag')
+    parser.add_argument('--remap', nargs='*', default=[], metavar='FROM:=TO')
+    parser.add_argument('--topics', nargs='*', default=[], help='topics to play (default all)')
+    parser.add_argument('--no-clock', action='store_true', help='do not publish /clock')
+    parser.add_argument('--delay', type=float, default=0.0, help='seconds before playing')
+    parser.add_argument('--wait-for-subscribers', action='store_true',
+                        help='wait (up to --wait-timeout s) until every topic has a subscriber')
+    parser.add_argument('--wait-timeout', type=float, default=10.0)
+    parser.add_argument('--qos-override', choices=['', 'reliable', 'best_effort'], default='')
+    args, ros_args = parser.parse_known_args(argv)
+    overrides = [Parameter('bag', value=args.bag), Parameter('rate', value=args.rate),
+                 Parameter('loop', value=args.loop),
+                 Parameter('start_offset', value=args.start_offset),
+                 Parameter('remap', value=args.remap or ['']),
+                 Parameter('topics', value=args.topics or ['']),
+                 Parameter('clock', value=not args.no_clock),
+                 Parameter('delay', value=args.delay),
+                 Parameter('wait_for_subscribers', value=args.wait_for_subscribers),
+                 Parameter('wait_timeout', value=args.wait_timeout),
+                 Parameter('qos_override', value=args.qos_override)]
+    sys.exit(run_player(ros_args or None, overrides))
+
+
+if __name__ == '__main__':
+    main()
