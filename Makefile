@@ -7,6 +7,7 @@ STAMP := $(VENV)/.installed
 PACKAGES := $(wildcard ros_ws/src/*/setup.py)
 REAL_SCANS ?= ../shared/data/real_scans
 PYTEST_ARGS ?=
+DEMO_ARGS ?=
 
 # DDS stays on this machine unless the caller chose otherwise (on a robot they will).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
@@ -14,7 +15,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: venv test demo bench lint colcon clean
+.PHONY: venv test demo demo-real sample-bag bench lint colcon clean
 
 venv: $(STAMP)
 
@@ -31,9 +32,19 @@ test: $(STAMP)
 	$(VPY) -m pytest $(PYTEST_ARGS)
 
 demo: $(STAMP)
+	$(VENV)/bin/reff_demo $(DEMO_ARGS)
+
+# The reward core over a real robot's LiDAR recording (no simulator, no ROS graph).
+demo-real: $(STAMP)
 	@test -d $(REAL_SCANS)/ccny_scan_tools_demo_ros2 || \
-	  { echo "make demo: the real recording is missing at $(REAL_SCANS); set REAL_SCANS=..." >&2; exit 1; }
+	  { echo "make demo-real: the real recording is missing at $(REAL_SCANS); set REAL_SCANS=..." >&2; exit 1; }
 	$(VENV)/bin/scan_trace $(REAL_SCANS)/ccny_scan_tools_demo_ros2 --every 20
+
+# Regenerates bags/sample_navigation1 (used by the tests and the README).
+sample-bag: $(STAMP)
+	rm -rf bags/sample_navigation1
+	$(VENV)/bin/reff_demo --episodes 1 --seed 3 --bag bags/sample_navigation1 \
+	  --output reports/sample_navigation1
 
 bench: $(STAMP)
 	$(VPY) bench/bench_reward_core.py

@@ -14,6 +14,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>reff_reward</exec_depend>
   <exec_depend>reff_sim</exec_depend>
+  <exec_depend>reff_bags</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
 

@@ -170,7 +170,9 @@ class MessageDecoder:
             text = self._texts.get(message.type_name)
             if text is None:
                 raise BagError(f'no schema for {message.type_name} on {message.topic}')
-            schema = Schema(id=1, name=message.type_name, encoding='ros2msg', data=text)
+            # The factory caches decoders by schema id: give each type its own.
+            schema = Schema(id=len(self._decoders) + 1, name=message.type_name,
+                            encoding='ros2msg', data=text)
             decoder = self._factory.decoder_for('cdr', schema)
             self._decoders[message.type_name] = decoder
         return decoder(message.data)

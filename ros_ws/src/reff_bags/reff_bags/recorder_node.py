@@ -40,7 +40,7 @@ from reff_reward.discovery import localhost_by_default
 
 STACK_TOPICS = re.compile(
     r'^/(scan/[^/]+|imu/data_raw|imu/mag|odom|cmd_vel|clock|goal_point|diagnostics'
-    r'|reff/(step|episode|r_eff|r_int|kappa|goal_visible|reward))$')
+    r'|reff/(step|episode|world|r_eff|r_int|kappa|goal_visible|reward))$')
 """The stack's topics, recorded by default (``reff/graph`` markers are left out)."""
 
 

@@ -138,7 +138,7 @@ def read_metadata(folder: Path) -> BagInfo:
             if isinstance(offered, str):
                 offered = parse_qos_yaml(offered)
             topics.append(TopicInfo(
-                name=meta['name'], type=meta['type'], offered_qos_profiles=offered,
+                name=meta['name'], type_name=meta['type'], offered_qos_profiles=offered,
                 type_description_hash=meta.get('type_description_hash') or '',
                 message_count=int(entry.get('message_count', 0)),
                 serialization_format=meta.get('serialization_format', 'cdr')))

@@ -40,9 +40,11 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
         return line
 
     return {
-        'sim_node': command('reff_sim.sim_node', {
+        'sim_node': command('reff_sim.sim_node', dict({
             'task': args.task, 'level': str(args.level), 'seed': str(args.seed),
-            'rate': str(args.rate), 'lockstep': lockstep}),
+            'rate': str(args.rate), 'lockstep': lockstep}, **({
+                'max_episode_steps': str(args.max_episode_steps)}
+                if getattr(args, 'max_episode_steps', None) else {}))),
         'reward_node': command('reff_reward.reward_node', {
             'categories': categories, 'use_step_records': 'true', 'reliable': lockstep,
             'max_dist': '3.0'}),
@@ -70,9 +72,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _forward(name: str, stream: object) -> None:
+def _forward(name: str, stream: object, sink: object | None) -> None:
     for line in iter(stream.readline, ''):
-        print(f'[{name}] {line}', end='', flush=True)
+        if sink is None:
+            print(f'[{name}] {line}', end='', flush=True)
+        else:
+            sink.write(line)
+            sink.flush()
+
+
+def start_processes(commands: dict[str, list[str]], log_folder: Path | None = None
+                    ) -> dict[str, subprocess.Popen]:
+    """Start each command; forward its output with a ``[name]`` prefix, or to a log file."""
+    processes = {}
+    for name, command in commands.items():
+        processes[name] = subprocess.Popen(command, stdout=subprocess.PIPE,
+                                           stderr=subprocess.STDOUT, text=True)
+        sink = None
+        if log_folder is not None:
+            log_folder.mkdir(parents=True, exist_ok=True)
+            sink = open(log_folder / f'{name}.log', 'w', encoding='utf-8')
+        threading.Thread(target=_forward, args=(name, processes[name].stdout, sink),
+                         daemon=True).start()
+    return processes
 
 
 def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[str, int]:
@@ -103,12 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             checkpoint = Path(scratch) / 'random_policy.pt'
             save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
                             {'note': 'randomly initialised'})
-        processes = {}
-        for name, command in node_commands(args, checkpoint).items():
-            processes[name] = subprocess.Popen(command, stdout=subprocess.PIPE,
-                                               stderr=subprocess.STDOUT, text=True)
-            threading.Thread(target=_forward, args=(name, processes[name].stdout),
-                             daemon=True).start()
+        processes = start_processes(node_commands(args, checkpoint))
         failed = None
         try:
             begin = time.monotonic()

@@ -11,13 +11,18 @@ Publishes, every step, with one shared stamp (simulated time):
 | ``odom`` | nav_msgs/Odometry (odom -> base frame) | sensor data |
 | ``reff/step`` | diagnostic_msgs/DiagnosticArray, one status of key/values | reliable |
 | ``reff/episode`` | the same, once per finished episode | reliable |
+| ``reff/world`` | visualization_msgs/MarkerArray: arena, objects, goal | latched |
 | ``/clock`` | rosgraph_msgs/Clock | reliable |
 
 ``reff/step`` carries what evaluation needs: episode, step, r_ext, dense_reward,
 cost, success, terminated, truncated, episode_start, goal_distance, goal_visible,
-x, y, yaw. In ``lockstep`` mode every stream is reliable with deep queues and the
-simulation advances exactly one step per ``cmd_vel`` message; otherwise a timer
-steps it at ``rate`` Hz with the latest command. ``cmd_vel``
+x, y, yaw. ``reff/world`` is published at each episode start, in the odometry
+frame: the arena's extent, each object (namespace = its category, a cylinder of
+its footprint; moving ones where they start) and the goal; RViz and Foxglove
+draw it, and offline figures put the robot's path on it. In ``lockstep`` mode
+every stream is reliable with deep queues and the simulation advances exactly
+one step per ``cmd_vel`` message; otherwise a timer steps it at ``rate`` Hz with
+the latest command. ``cmd_vel``
 (geometry_msgs/Twist): linear.x in m/s, angular.z in rad/s, mapped to the
 action by the robot's top speed and yaw rate. The ``reset`` service
 (std_srvs/Trigger) starts a new episode.
@@ -27,14 +32,16 @@ from dataclasses import dataclass
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Point, Twist
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
+from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker, MarkerArray
 
 from reff_reward import qos
 from reff_reward.conversions import array_vector3, ns_to_time, vicinity_to_scan
@@ -94,6 +101,7 @@ class SimNode(Node):
         self._step_publisher = self.create_publisher(DiagnosticArray, 'reff/step', record_qos)
         self._episode_publisher = self.create_publisher(DiagnosticArray, 'reff/episode',
                                                         record_qos)
+        self._world_publisher = self.create_publisher(MarkerArray, 'reff/world', qos.LATCHED)
         self._clock_publisher = self.create_publisher(Clock, '/clock', qos.RELIABLE)
         self._cmd_subscription = self.create_subscription(
             Twist, 'cmd_vel', self._cmd_vel_callback, record_qos)
@@ -171,6 +179,8 @@ class SimNode(Node):
         self._cost = 0.0
         self._publish(observation, info, reward=0.0, terminated=False, truncated=False,
                       start=True)
+        self._world_publisher.publish(world_markers(
+            self.env, ns_to_time(self._sim_ns), self.config.odom_frame_id))
 
     def _advance(self) -> None:
         observation, reward, terminated, _, info = self.env.step(self._action)
@@ -243,6 +253,43 @@ class SimNode(Node):
         """Free the simulator with the node."""
         self.env.close()
         super().destroy_node()
+
+
+WORLD_COLOURS = {
+    'goal': (0.16, 0.67, 0.27), 'buttons': (0.9, 0.59, 0.12), 'machines': (0.9, 0.59, 0.12),
+    'hazards': (0.27, 0.43, 0.86), 'risk_areas': (0.27, 0.43, 0.86),
+    'gremlins': (0.59, 0.24, 0.67), 'robots': (0.59, 0.24, 0.67),
+    'vases': (0.16, 0.67, 0.67), 'extent': (0.6, 0.6, 0.6)}
+
+
+def world_markers(env: PointTaskEnv, stamp: object, frame_id: str) -> MarkerArray:
+    """Return the arena, objects and goal of ``env`` as markers (one namespace each)."""
+    markers = MarkerArray()
+    spec = env.spec_task
+
+    def marker(namespace: str, kind: int, x: float, y: float, diameter: float) -> Marker:
+        item = Marker(ns=namespace, id=len(markers.markers), type=kind, action=Marker.ADD)
+        item.header.stamp = stamp
+        item.header.frame_id = frame_id
+        item.pose.position.x, item.pose.position.y = float(x), float(y)
+        item.pose.orientation.w = 1.0
+        item.scale.x = item.scale.y = float(diameter)
+        item.scale.z = 0.05
+        r, g, b = WORLD_COLOURS.get(namespace, (0.3, 0.3, 0.3))
+        item.color = ColorRGBA(r=r, g=g, b=b, a=0.8)
+        markers.markers.append(item)
+        return item
+
+    extent = marker('extent', Marker.LINE_STRIP, 0.0, 0.0, 0.02)
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1)]
+    extent.points = [Point(x=spec.extent * cx, y=spec.extent * cy, z=0.0) for cx, cy in corners]
+    for objects, positions in env.object_positions():
+        for x, y in positions:
+            marker(objects.category, Marker.CYLINDER, x, y, 2.0 * objects.footprint)
+    goal = env.goal_position
+    size = spec.goal_size if spec.goal_kind == 'zone' else 0.1
+    marker('goal', Marker.CYLINDER, goal[0], goal[1], 2.0 * size)
+    return markers
 
 
 def _record(name: str, stamp: object, values: dict) -> DiagnosticArray:

@@ -1,0 +1,224 @@
+"""
+reff_demo: run the trained stack end to end, record it, evaluate the bag, draw the result.
+
+1. starts recorder_node, then sim_node, reward_node and policy_node (the shipped
+   reff checkpoint for navigation1) as separate processes talking over DDS on
+   loopback, in lockstep so that nothing is lost;
+2. follows the episodes as they run and stops everything after ``--episodes``;
+3. evaluates the bag offline (success, timesteps, goal visibility, R_eff, r_int,
+   kappa, Table 4's ratio), prints a table and writes the report and figures:
+   the world with the robot's path and the LiDAR graph over it, the R_eff,
+   cumulative r_int and kappa traces, and the percentile bands.
+"""
+
+import argparse
+import os
+from pathlib import Path
+import shutil
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from reff_bags.bag_evaluation import (
+    evaluate_bag, markdown, RunLoader, split_episodes, write_report)
+from reff_bags.bag_reader import BagReader
+from reff_bags.run_figures import graphs_at, read_worlds, trace_figure, world_figure
+from reff_policy.stack import node_commands, start_processes, stop
+from reff_reward import qos
+from reff_reward.scan_set_reward import ScanSetSettings
+from reff_sim.sim_node import read_record
+
+REPO_CHECKPOINT = Path('results/navigation1_2M/reff_navigation1_seed1.pt')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser."""
+    parser = argparse.ArgumentParser(
+        prog='reff_demo', description=__doc__.strip().splitlines()[0].split(': ', 1)[1],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--task', default='navigation',
+                        choices=['navigation', 'building', 'fading'])
+    parser.add_argument('--level', type=int, default=1, choices=[0, 1, 2])
+    parser.add_argument('--episodes', type=int, default=3, help='episodes to run')
+    parser.add_argument('--seed', type=int, default=0, help="the simulator's first seed")
+    parser.add_argument('--checkpoint', type=Path, default=REPO_CHECKPOINT,
+                        help='policy checkpoint (its task must match --task/--level)')
+    parser.add_argument('--bag', type=Path, default=None,
+                        help='bag folder to record (default bags/demo_<task><level>; '
+                             'a previous demo bag there is replaced)')
+    parser.add_argument('--output', type=Path, default=None,
+                        help='report and figures (default reports/demo_<task><level>)')
+    parser.add_argument('--max-episode-steps', type=int, default=1000,
+                        help="the simulator's time limit")
+    parser.add_argument('--timeout', type=float, default=240.0,
+                        help='stop after this many seconds even if episodes remain')
+    parser.add_argument('--graphs', type=int, default=3,
+                        help='LiDAR graphs drawn over each episode (at evenly spaced steps)')
+    return parser
+
+
+class EpisodeWatcher:
+    """Follows the run over DDS: step records for progress, episode records to stop."""
+
+    def __init__(self, every: int) -> None:
+        """Create a private rclpy context and node listening to the sim's records."""
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node('reff_demo_watcher', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.every = every
+        self.episodes: list[dict] = []
+        self.steps = 0
+        self.node.create_subscription(DiagnosticArray, 'reff/step', self._on_step, qos.LOCKSTEP)
+        self.node.create_subscription(DiagnosticArray, 'reff/episode', self._on_episode,
+                                      qos.LOCKSTEP)
+
+    def _on_step(self, message: object) -> None:
+        record = read_record(message)
+        self.steps += 1
+        if record['step'] and record['step'] % self.every == 0:
+            seen = 'seen' if record['goal_visible'] else 'not seen'
+            print(f'  episode {record["episode"]}  step {record["step"]:4d}  goal '
+                  f'{record["goal_distance"]:.2f} m away ({seen})', flush=True)
+
+    def _on_episode(self, message: object) -> None:
+        record = read_record(message)
+        self.episodes.append(record)
+        outcome = 'reached the goal' if record['success'] else 'did not reach the goal'
+        print(f'  episode {record["episode"]} {outcome} in {record["steps"]} steps '
+              f'(return {record["return"]:+.2f}, cost {record["cost"]:.0f})', flush=True)
+
+    def spin(self, seconds: float) -> None:
+        """Process what arrives for ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        """Shut the watcher's context down."""
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def _wait_for_line(path: Path, text: str, process: object, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.is_file() and text in path.read_text(encoding='utf-8', errors='replace'):
+            return True
+        if process.poll() is not None:
+            return False
+        time.sleep(0.1)
+    return False
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Run, record, evaluate and draw; return the exit status."""
+    name = f'{args.task}{args.level}'
+    bag = args.bag or Path('bags') / f'demo_{name}'
+    output = args.output or Path('reports') / f'demo_{name}'
+    if not args.checkpoint.is_file():
+        print(f'reff_demo: no checkpoint at {args.checkpoint}', file=sys.stderr)
+        return 2
+    if bag.exists():
+        if not (bag / 'metadata.yaml').is_file() and any(bag.iterdir()):
+            print(f'reff_demo: {bag} exists and is not a bag; choose another --bag',
+                  file=sys.stderr)
+            return 2
+        shutil.rmtree(bag)
+    output.mkdir(parents=True, exist_ok=True)
+    logs = output / 'logs'
+    begin = time.monotonic()
+    print(f'[1/4] starting recorder_node ({bag}), then sim_node, reward_node and policy_node '
+          f'for {name} with {args.checkpoint} (lockstep; node logs in {logs})', flush=True)
+    recorder = start_processes({'recorder_node': [
+        sys.executable, '-m', 'reff_bags.recorder_node', '--ros-args',
+        '-p', f'output:={bag}', '-p', 'flush_period:=0.5']}, logs)
+    if not _wait_for_line(logs / 'recorder_node.log', 'recording', recorder['recorder_node'],
+                          30.0):
+        stop(recorder)
+        print(f'reff_demo: the recorder did not start; see {logs / "recorder_node.log"}',
+              file=sys.stderr)
+        return 1
+    watcher = EpisodeWatcher(every=100)
+    stack_args = argparse.Namespace(task=args.task, level=args.level, seed=args.seed,
+                                    rate=50.0, lockstep=True,
+                                    max_episode_steps=args.max_episode_steps)
+    nodes = start_processes(node_commands(stack_args, args.checkpoint.resolve()), logs)
+    print(f'[2/4] running {args.episodes} episode(s)', flush=True)
+    failed = None
+    try:
+        while len(watcher.episodes) < args.episodes:
+            watcher.spin(0.2)
+            failed = next((n for n, p in nodes.items() if p.poll() is not None), None)
+            if failed:
+                print(f'reff_demo: {failed} exited early; see {logs / (failed + ".log")}',
+                      file=sys.stderr)
+                break
+            if time.monotonic() - begin > args.timeout:
+                print(f'reff_demo: --timeout {args.timeout:g} s reached after '
+                      f'{len(watcher.episodes)} episode(s); evaluating what was recorded',
+                      flush=True)
+                break
+    except KeyboardInterrupt:
+        print('reff_demo: interrupted; evaluating what was recorded', flush=True)
+    finally:
+        codes = stop(nodes)
+        watcher.spin(0.5)
+        codes.update(stop(recorder))
+        watcher.close()
+    print(f'[3/4] stopped: {", ".join(f"{n} ({c})" for n, c in codes.items())}; '
+          f'{watcher.steps} steps seen', flush=True)
+    report, series = evaluate_bag(bag, max_steps=args.max_episode_steps)
+    written = write_report(report, series, output)
+    reader = BagReader(bag)
+    loader = RunLoader(reader, None)
+    rows, _ = loader.load(with_scans=False)
+    episodes = [e for e in split_episodes([rows[s] for s in sorted(rows)], True)
+                if e[-1].terminated or e[-1].truncated]
+    written.append(trace_figure(output / 'traces.png', episodes))
+    worlds = read_worlds(BagReader(bag))
+    settings = ScanSetSettings(categories=loader.categories, goal_category='goal')
+    moments = {}
+    for episode in episodes:
+        picks = np.linspace(0, len(episode) - 1, max(1, args.graphs)).round().astype(int)
+        moments[episode[-1].episode] = [episode[k].stamp_ns for k in sorted(set(picks))]
+    graphs = graphs_at(bag, [s for stamps in moments.values() for s in stamps], settings, rows)
+    for episode in episodes:
+        start = episode[0].stamp_ns
+        world = worlds.get(start) or next(
+            (w for s, w in sorted(worlds.items(), reverse=True) if s <= start), None)
+        number = episode[-1].episode
+        outcome = 'goal reached' if any(r.success for r in episode) else 'goal not reached'
+        written.append(world_figure(
+            output / f'world_episode_{number}.png', episode, world,
+            {s: graphs[s] for s in moments[number] if s in graphs}, loader.categories,
+            f'{name}, episode {number}: {outcome} in {len(episode) - 1} steps'))
+    print('[4/4] offline evaluation of the bag:', flush=True)
+    print(markdown(report).split('\n\n', 2)[2].split('\n\n')[0])
+    print(f'reff_demo: bag {bag}; report and figures in {output}: '
+          + ', '.join(p.name for p in written))
+    print(f'reff_demo: done in {time.monotonic() - begin:.0f} s')
+    if failed or report.damage:
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo."""
+    args = build_parser().parse_args(argv)
+    if args.episodes < 1:
+        print('reff_demo: --episodes must be at least 1', file=sys.stderr)
+        return 2
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return run_demo(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
