@@ -43,7 +43,7 @@ demo-real: $(STAMP)
 # Regenerates bags/sample_navigation1 (used by the tests and the README).
 sample-bag: $(STAMP)
 	rm -rf bags/sample_navigation1
-	$(VENV)/bin/reff_demo --episodes 1 --seed 3 --bag bags/sample_navigation1 \
+	$(VENV)/bin/reff_demo --episodes 2 --seed 1 --bag bags/sample_navigation1 \
 	  --output reports/sample_navigation1
 
 bench: $(STAMP)

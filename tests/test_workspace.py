@@ -87,10 +87,12 @@ def installed_env(install: Path) -> dict[str, str]:
 @pytest.mark.parametrize('package, executable, banner', [
     ('reff_sim', 'sim_node', 'navigation1 seed 0'),
     ('reff_reward', 'reward_node', 'listening on scan/'),
+    ('reff_bags', 'recorder_node', "recording the stack's topics"),
 ])
 def test_installed_nodes_start_and_stop_cleanly(colcon_install, package, executable, banner):
     path = colcon_install / package / 'lib' / package / executable
     process = subprocess.Popen([str(path)], env=installed_env(colcon_install),
+                               cwd=colcon_install.parent,
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     # Wait for the node's start-up line (the first start compiles its kernels).
     lines = []

@@ -124,12 +124,7 @@ class RunLoader:
     def __init__(self, reader: BagReader, scan_topic: str | None) -> None:
         """Pick the topics: step records, rewards and LaserScans."""
         self.reader = reader
-        topics = reader.topics
-        if not topics:
-            for _ in reader.messages(set()):
-                pass  # a bag without metadata: its channels are learnt by reading
-            self.reader = reader = BagReader(reader.path)
-            topics = reader.topics
+        topics = reader.learn_topics()
         self.step_topic = next((t for t in topics if t.endswith(STEP_TOPIC)), None)
         self.reward_topic = next((t for t in topics if t.endswith(REWARD_TOPIC)), None)
         scans = sorted(t for t, info in topics.items() if info.type_name == LASER_SCAN)
@@ -188,7 +183,9 @@ def rescore(rows: dict[int, StepTrace], scans: dict[int, dict], settings: ScanSe
             continue
         if row is None:
             row = rows[stamp] = StepTrace(stamp)
-        start = row.episode_start if stack else first
+        if not stack:
+            row.episode_start = first  # the whole bag is one episode
+        start = row.episode_start
         try:
             result = reward.evaluate([readings[c] for c in range(len(settings.categories))],
                                      start, goal_point)

@@ -81,6 +81,14 @@ class BagReader:
         self.complete = True
         """False when a file ended without its footer (a killed recording)."""
 
+    def learn_topics(self) -> dict[str, TopicInfo]:
+        """Fill :attr:`topics` from the channels when there is no metadata.yaml."""
+        if not self.topics:
+            for _ in self.messages(set()):
+                pass
+            self.messages_read, self.damage, self.complete = 0, None, True
+        return self.topics
+
     def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
         """Yield the bag's messages in file order, on ``topics`` or on all.
 

@@ -33,7 +33,7 @@ from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import playback_profile
 from reff_reward import qos
 from reff_reward.conversions import ns_to_time
-from reff_reward.discovery import localhost_by_default
+from reff_reward.discovery import init_for_main
 
 CLOCK_TOPIC = '/clock'
 
@@ -85,10 +85,8 @@ class PlayerNode(Node):
         if not str(self.bag) or str(self.bag) == '.':
             raise ValueError('the bag parameter is required')
         self.reader = BagReader(self.bag)
-        if not self.reader.topics:
-            list(self.reader.messages())  # a bag without metadata: learn its channels
-            self.reader = BagReader(self.bag)
-        self._publishers = {}
+        self.reader.learn_topics()
+        self._topic_publishers = {}
         for name, topic in sorted(self.reader.topics.items()):
             if chosen and name not in chosen:
                 continue
@@ -102,13 +100,13 @@ class PlayerNode(Node):
             profile = playback_profile(topic.offered_qos_profiles)
             if override:
                 profile.reliability = ReliabilityPolicy[override.upper()]
-            self._publishers[name] = self.create_publisher(
+            self._topic_publishers[name] = self.create_publisher(
                 message_type, remaps.get(name, name), profile)
-        self._clock = (self.create_publisher(Clock, CLOCK_TOPIC, qos.RELIABLE)
-                       if self.publish_clock else None)
+        self._clock_publisher = (self.create_publisher(Clock, CLOCK_TOPIC, qos.RELIABLE)
+                                 if self.publish_clock else None)
         self.published = 0
         self.get_logger().info(
-            f'playing {self.bag}: {len(self._publishers)} topics at {self.rate:g}x'
+            f'playing {self.bag}: {len(self._topic_publishers)} topics at {self.rate:g}x'
             + (', looping' if self.loop else ''))
 
     def _sleep_until(self, deadline: float) -> None:
@@ -121,10 +119,10 @@ class PlayerNode(Node):
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + self.wait_timeout
         while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in self._publishers.values()):
+            if all(p.get_subscription_count() > 0 for p in self._topic_publishers.values()):
                 return
             rclpy.spin_once(self, timeout_sec=0.05)
-        lonely = [n for n, p in self._publishers.items() if p.get_subscription_count() == 0]
+        lonely = [n for n, p in self._topic_publishers.items() if p.get_subscription_count() == 0]
         self.get_logger().warning(f'playing without subscribers on {", ".join(lonely)}')
 
     def play(self) -> int:
@@ -140,7 +138,6 @@ class PlayerNode(Node):
                 return 1
             if not self.loop:
                 break
-            self.reader = BagReader(self.bag)
         self.get_logger().info(f'played {self.published} messages')
         return 0
 
@@ -149,17 +146,17 @@ class PlayerNode(Node):
         start_wall = time.monotonic()
         offset_ns = int(self.start_offset * 1e9)
         last_clock = -1
-        for message in self.reader.messages(set(self._publishers)):
+        for message in self.reader.messages(set(self._topic_publishers)):
             if first_ns is None:
                 first_ns = message.log_time_ns
             bag_ns = message.log_time_ns - first_ns
             if bag_ns < offset_ns:
                 continue
             self._sleep_until(start_wall + (bag_ns - offset_ns) * 1e-9 / self.rate)
-            if self._clock is not None and message.log_time_ns > last_clock:
-                self._clock.publish(Clock(clock=ns_to_time(message.log_time_ns)))
+            if self._clock_publisher is not None and message.log_time_ns > last_clock:
+                self._clock_publisher.publish(Clock(clock=ns_to_time(message.log_time_ns)))
                 last_clock = message.log_time_ns
-            self._publishers[message.topic].publish(message.data)
+            self._topic_publishers[message.topic].publish(message.data)
             self.published += 1
             if not rclpy.ok():
                 return
@@ -168,8 +165,7 @@ class PlayerNode(Node):
 def run_player(args: list[str] | None = None,
                overrides: list[Parameter] | None = None) -> int:
     """Play until the bag ends or Ctrl-C; 0 when it played, 1 if damaged, 2 if unusable."""
-    localhost_by_default()
-    rclpy.init(args=args)
+    stop = init_for_main(args)
     node = None
     code = 0
     try:
@@ -177,6 +173,9 @@ def run_player(args: list[str] | None = None,
         code = node.play()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if not stop.requested:  # else a Ctrl-C inside rclpy's conversion (see StopRequest)
+            raise
     except ValueError as error:
         print(f'player_node: {error}', file=sys.stderr)
         code = 2

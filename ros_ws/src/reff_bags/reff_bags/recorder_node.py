@@ -36,7 +36,7 @@ from reff_bags.bag_writer import BagWriter
 from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import profile_to_dict, subscription_profile
 from reff_reward import qos
-from reff_reward.discovery import localhost_by_default
+from reff_reward.discovery import init_for_main
 
 STACK_TOPICS = re.compile(
     r'^/(scan/[^/]+|imu/data_raw|imu/mag|odom|cmd_vel|clock|goal_point|diagnostics'
@@ -202,8 +202,7 @@ class RecorderNode(Node):
 def run_recorder(args: list[str] | None = None,
                  overrides: list[Parameter] | None = None) -> int:
     """Record until Ctrl-C (or SIGTERM); return 0, or 1 when the recording failed."""
-    localhost_by_default()
-    rclpy.init(args=args)
+    stop = init_for_main(args)
     node = None
     try:
         node = RecorderNode(parameter_overrides=overrides or [])
@@ -211,6 +210,9 @@ def run_recorder(args: list[str] | None = None,
             rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if not stop.requested:  # else a Ctrl-C inside rclpy's conversion (see StopRequest)
+            raise
     except ValueError as error:
         print(f'recorder_node: {error}', file=sys.stderr)
         return 2

@@ -2,10 +2,12 @@
 
 from collections.abc import Callable
 import os
+import signal
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 def localhost_by_default() -> None:
@@ -17,16 +19,48 @@ def localhost_by_default() -> None:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Run one node until Ctrl-C with the Jazzy init/shutdown idiom (style rule 2)."""
+class StopRequest:
+    """SIGINT and SIGTERM raise KeyboardInterrupt, and are remembered.
+
+    A signal that lands while rclpy converts a message surfaces as a pybind
+    ``RuntimeError`` rather than KeyboardInterrupt; :attr:`requested` tells that
+    case from a real failure.
+    """
+
+    def __init__(self) -> None:
+        """Install the handlers (main thread only)."""
+        self.requested = False
+        signal.signal(signal.SIGINT, self._handle)
+        signal.signal(signal.SIGTERM, self._handle)
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.requested = True
+        raise KeyboardInterrupt
+
+
+def init_for_main(args: list[str] | None = None) -> StopRequest:
+    """``rclpy.init`` for a node executable: loopback by default, our stop handling."""
     localhost_by_default()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return StopRequest()
+
+
+def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> None:
+    """Run one node until Ctrl-C (or SIGTERM) with the Jazzy init/shutdown idiom."""
+    stop = init_for_main(args)
     node = None
     try:
         node = make_node()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        # A bounded wait: Python runs the signal handler only between waits.
+        while True:
+            executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if not stop.requested:
+            raise
     finally:
         if node is not None:
             node.destroy_node()

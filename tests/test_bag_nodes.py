@@ -1,0 +1,185 @@
+"""recorder_node and player_node over DDS, in their own processes, with real bags."""
+
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import String
+from geometry_msgs.msg import Vector3Stamped
+
+from conftest import REPO
+from reff_bags.bag_reader import BagReader, MessageDecoder
+from reff_bags.bag_recovery import recover_bag
+from reff_reward import qos
+from reff_reward.reward_node import RewardNode
+from ros_helpers import Probe, ros_context, spin_until
+
+SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'
+
+
+def start(module: str, *parameters: str) -> subprocess.Popen:
+    command = [sys.executable, '-m', module, '--ros-args']
+    for parameter in parameters:
+        command += ['-p', parameter]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+
+
+def wait_for_line(process: subprocess.Popen, text: str, timeout: float = 60.0) -> list[str]:
+    lines = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        line = process.stdout.readline()
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f'{text!r} never printed:\n' + ''.join(lines))
+
+
+def published_strings(node, executor, topic: str, values: range, period: float) -> None:
+    publisher = node.create_publisher(String, topic, qos.RELIABLE)
+    spin_until(executor, lambda: publisher.get_subscription_count() > 0, timeout=20.0)
+    for value in values:
+        publisher.publish(String(data=str(value)))
+        executor.spin_once(timeout_sec=period)
+
+
+def read_strings(folder: Path, topic: str) -> list[int]:
+    with AnyReader([folder], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        return [int(reader.deserialize(raw, c.msgtype).data)
+                for c, _, raw in reader.messages() if c.topic == topic]
+
+
+def test_recorder_writes_a_complete_bag_on_ctrl_c(tmp_path):
+    bag = tmp_path / 'run'
+    recorder = start('reff_bags.recorder_node', f'output:={bag}',
+                     "topics:=['/test/reliable', '/test/scan']", 'discovery_period:=0.1')
+    wait_for_line(recorder, 'recording /test/reliable, /test/scan')
+    with ros_context() as context:
+        probe = Probe(context, 'publisher')
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe.node)
+        scans = probe.node.create_publisher(LaserScan, '/test/scan', qos.SENSOR)
+        published_strings(probe.node, executor, '/test/reliable', range(300), 0.002)
+        spin_until(executor, lambda: scans.get_subscription_count() > 0, timeout=20.0)
+        for k in range(20):
+            scans.publish(LaserScan(ranges=[float(k), math.inf]))
+            executor.spin_once(timeout_sec=0.01)
+        spin_until(executor, lambda: False, timeout=1.0)
+    recorder.send_signal(signal.SIGINT)
+    output, _ = recorder.communicate(timeout=30)
+    assert recorder.returncode == 0, output
+    assert '0 dropped' in output
+    assert read_strings(bag, '/test/reliable') == list(range(300))
+    reader = BagReader(bag)
+    assert reader.topics['/test/reliable'].offered_qos_profiles[0]['reliability'] == 'reliable'
+    assert reader.topics['/test/scan'].offered_qos_profiles[0]['reliability'] == 'best_effort'
+    decoder = MessageDecoder(reader)
+    ranges = [decoder.decode(m).ranges for m in reader.messages({'/test/scan'})]
+    assert len(ranges) >= 15 and all(r[1] == math.inf for r in ranges)
+
+
+def test_killed_recorder_is_recovered_losing_at_most_the_last_chunk(tmp_path):
+    bag = tmp_path / 'killed'
+    recorder = start('reff_bags.recorder_node', f'output:={bag}', "topics:=['/test/seq']",
+                     'discovery_period:=0.1', 'flush_period:=0.2')
+    wait_for_line(recorder, 'recording /test/seq')
+    with ros_context() as context:
+        probe = Probe(context, 'publisher')
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe.node)
+        published_strings(probe.node, executor, '/test/seq', range(200), 0.002)
+        spin_until(executor, lambda: False, timeout=1.0)  # > flush_period: all 200 written
+        publisher = probe.node.create_publisher(String, '/test/seq', qos.RELIABLE)
+        for value in range(200, 260):
+            publisher.publish(String(data=str(value)))
+        recorder.send_signal(signal.SIGKILL)
+        recorder.communicate(timeout=30)
+    assert not (bag / 'metadata.yaml').exists()
+    damaged = BagReader(bag)
+    list(damaged.messages())
+    assert not damaged.complete
+    _, count, damage = recover_bag(bag)
+    assert damage is not None
+    values = read_strings(bag, '/test/seq')
+    assert len(values) == count >= 200
+    assert values == list(range(len(values)))  # a prefix: nothing lost but the open chunk
+
+
+def test_recorder_refuses_an_existing_destination(tmp_path):
+    (tmp_path / 'taken').mkdir()
+    (tmp_path / 'taken' / 'x').write_text('x')
+    recorder = start('reff_bags.recorder_node', f'output:={tmp_path / "taken"}')
+    output, _ = recorder.communicate(timeout=60)
+    assert recorder.returncode == 2
+    assert 'already exists' in output
+
+
+def test_player_plays_a_real_recording_with_remap_offset_and_clock(real_scans):
+    bag = real_scans / 'ccny_scan_tools_demo_ros2'
+    reader = BagReader(bag)
+    times = [m.log_time_ns for m in reader.messages()]
+    expected = sum(1 for t in times if t - times[0] >= 32e9)
+    with ros_context() as context:
+        probe = Probe(context, 'listener')
+        scans = probe.listen(LaserScan, '/scan/obstacles', qos.SENSOR)
+        clock = probe.listen(Clock, '/clock', qos.RELIABLE)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe.node)
+        player = start('reff_bags.player_node', f'bag:={bag}', 'start_offset:=32.0',
+                       'rate:=2.0', "remap:=['/scan:=/scan/obstacles']",
+                       'wait_for_subscribers:=true')
+        spin_until(executor, lambda: player.poll() is not None, timeout=60.0)
+        spin_until(executor, lambda: False, timeout=0.5)
+        output, _ = player.communicate(timeout=10)
+    assert player.returncode == 0, output
+    assert expected - 2 <= len(scans) <= expected, output
+    assert len(scans[0].ranges) == 681
+    stamps = [c.clock.sec * 10**9 + c.clock.nanosec for c in clock]
+    assert stamps == sorted(stamps) and stamps[0] - times[0] >= 32e9
+
+
+def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int():
+    reader = BagReader(SAMPLE_BAG)
+    decoder = MessageDecoder(reader)
+    recorded = {}
+    for message in reader.messages({'/reff/reward'}):
+        value = decoder.decode(message)
+        stamp = value.header.stamp.sec * 10**9 + value.header.stamp.nanosec
+        recorded[stamp] = (value.vector.x, value.vector.y, value.vector.z)
+    categories = ['buttons', 'goal', 'hazards', 'gremlins']
+    with ros_context() as context:
+        node = RewardNode(context=context, parameter_overrides=[
+            Parameter('categories', value=categories), Parameter('use_step_records', value=True),
+            Parameter('reliable', value=True), Parameter('max_dist', value=3.0)])
+        probe = Probe(context)
+        replayed = probe.listen(Vector3Stamped, 'reff/reward', qos.LOCKSTEP)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(probe.node)
+        topics = "topics:=['" + "', '".join([f'/scan/{c}' for c in categories]
+                                             + ['/reff/step']) + "']"
+        player = start('reff_bags.player_node', f'bag:={SAMPLE_BAG}', topics, 'rate:=2.0',
+                       'wait_for_subscribers:=true')
+        spin_until(executor, lambda: player.poll() is not None, timeout=90.0)
+        spin_until(executor, lambda: len(replayed) >= len(recorded), timeout=10.0)
+        output, _ = player.communicate(timeout=10)
+        node.destroy_node()
+    assert player.returncode == 0, output
+    again = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec:
+             (m.vector.x, m.vector.y, m.vector.z) for m in replayed}
+    assert len(recorded) > 100 and set(recorded) <= set(again)
+    for stamp, (resistance, intrinsic, kappa) in recorded.items():
+        new = again[stamp]
+        assert new[1] == intrinsic and new[2] == kappa
+        assert new[0] == resistance or (math.isinf(new[0]) and math.isinf(resistance))
