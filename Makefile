@@ -50,6 +50,7 @@ bench: $(STAMP)
 	$(VPY) bench/bench_reward_core.py
 	$(VPY) bench/bench_sim.py
 	$(VPY) bench/bench_nodes.py
+	$(VPY) bench/bench_bags.py
 
 lint: $(STAMP)
 	$(VPY) -m flake8
