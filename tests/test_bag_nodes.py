@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosbags.highlevel import AnyReader
@@ -15,7 +16,6 @@ from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
-from geometry_msgs.msg import Vector3Stamped
 
 from conftest import REPO
 from reff_bags.bag_reader import BagReader, MessageDecoder
@@ -167,8 +167,8 @@ def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int(
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         executor.add_node(probe.node)
-        topics = "topics:=['" + "', '".join([f'/scan/{c}' for c in categories]
-                                             + ['/reff/step']) + "']"
+        names = [f'/scan/{c}' for c in categories] + ['/reff/step']
+        topics = "topics:=['" + "', '".join(names) + "']"
         player = start('reff_bags.player_node', f'bag:={SAMPLE_BAG}', topics, 'rate:=2.0',
                        'wait_for_subscribers:=true')
         spin_until(executor, lambda: player.poll() is not None, timeout=90.0)

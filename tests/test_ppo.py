@@ -125,6 +125,16 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
     assert resumed.update == 4
     model, layout, extra = load_checkpoint(resumed.folder / 'final.pt')
     assert layout.categories == ('goal', 'hazards', 'vases') and extra['global_step'] == 512
+    # TensorBoard holds every update of both legs, at its global step, equal to the CSV.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    board = EventAccumulator(str(resumed.folder / 'tensorboard'))
+    board.Reload()
+    logged = {e.step: e.value for e in board.Scalars('charts/intrinsic_per_step')}
+    rows = list(csv.DictReader(open(resumed.folder / 'metrics.csv')))
+    assert sorted(logged) == [128, 256, 384, 512] == [int(r['global_step']) for r in rows]
+    for row in rows:
+        assert logged[int(row['global_step'])] == pytest.approx(float(row['intrinsic_per_step']))
 
 
 def test_bad_configs():

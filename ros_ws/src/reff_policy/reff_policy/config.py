@@ -63,6 +63,8 @@ class TrainConfig:
     """Folder for the run's CSV metrics and checkpoints."""
     checkpoint_every: int = 5
     """Write a checkpoint every this many updates (and at the end)."""
+    tensorboard: bool = True
+    """Also write the metrics as TensorBoard event files (``--no-tensorboard``: CSV only)."""
     extra: dict = field(default_factory=dict)
     """Free-form notes stored with checkpoints."""
 
@@ -104,7 +106,8 @@ def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:
             continue
         kind = hints[item.name]
         if kind is bool:
-            parser.add_argument(f'--{item.name.replace("_", "-")}', action='store_true')
+            parser.add_argument(f'--{item.name.replace("_", "-")}', dest=item.name,
+                                action=argparse.BooleanOptionalAction, default=item.default)
             continue
         if kind == (float | None):
             kind = float

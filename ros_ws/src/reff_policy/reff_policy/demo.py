@@ -139,7 +139,8 @@ def run_demo(args: argparse.Namespace) -> int:
           f'for {name} with {args.checkpoint} (lockstep; node logs in {logs})', flush=True)
     recorder = start_processes({'recorder_node': [
         sys.executable, '-m', 'reff_bags.recorder_node', '--ros-args',
-        '-p', f'output:={bag}', '-p', 'flush_period:=0.5']}, logs)
+        '-p', f'output:={bag}', '-p', 'flush_period:=0.5', '-p', 'discovery_period:=0.1']},
+        logs)
     if not _wait_for_line(logs / 'recorder_node.log', 'recording', recorder['recorder_node'],
                           30.0):
         stop(recorder)
@@ -169,6 +170,10 @@ def run_demo(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print('reff_demo: interrupted; evaluating what was recorded', flush=True)
     finally:
+        # cmd_vel keeps its last 100 commands for late joiners (lockstep QoS); a very
+        # short run may end before the recorder has found it, so give it the chance.
+        _wait_for_line(logs / 'recorder_node.log', 'recording /cmd_vel',
+                       recorder['recorder_node'], 5.0)
         codes = stop(nodes)
         watcher.spin(0.5)
         codes.update(stop(recorder))

@@ -6,8 +6,10 @@ in :mod:`reff_policy.ppo`. Environments run in one process
 (``SyncVectorEnv``, same-step autoreset, so a time-limited episode's true final
 observation is at hand to bootstrap its value). For ``--method reff`` the
 rewards are r_ext + alpha * r_int from the batched wrapper. Metrics go to
-``<output>/<run>/metrics.csv`` every update; checkpoints are written atomically
-and a killed run resumes from the last one (``--resume``).
+``<output>/<run>/metrics.csv`` and to TensorBoard event files in
+``<output>/<run>/tensorboard/`` every update (``tensorboard --logdir runs``);
+checkpoints are written atomically and a killed run resumes from the last one
+(``--resume``).
 """
 
 import csv
@@ -21,6 +23,7 @@ import time
 import gymnasium
 import numpy as np
 import torch
+from torch.utils.tensorboard import SummaryWriter
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
@@ -35,6 +38,10 @@ from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWra
 METRICS = ('update', 'global_step', 'episodes', 'episode_return', 'episode_length',
            'success_rate', 'intrinsic_per_step', 'policy_loss', 'value_loss', 'entropy',
            'action_std', 'explained_variance', 'steps_per_second', 'seconds_per_update')
+TENSORBOARD_GROUPS = dict.fromkeys(METRICS, 'charts') | dict.fromkeys(
+    ('policy_loss', 'value_loss', 'entropy', 'action_std', 'explained_variance'), 'losses') | (
+    dict.fromkeys(('steps_per_second', 'seconds_per_update'), 'speed'))
+"""TensorBoard sections, as CleanRL groups them."""
 
 
 def seed_everything(seed: int) -> None:
@@ -124,6 +131,11 @@ class Trainer:
         metrics: dict[str, float] = {}
         csv_path = self.folder / 'metrics.csv'
         new_file = not csv_path.exists() or self.update == 0
+        board = None
+        if config.tensorboard:
+            # A resumed run drops any events logged after its checkpoint.
+            board = SummaryWriter(str(self.folder / 'tensorboard'),
+                                  purge_step=self.global_step + 1 if self.global_step else None)
         with open(csv_path, 'w' if new_file else 'a', newline='') as stream:
             writer = csv.DictWriter(stream, fieldnames=METRICS)
             if new_file:
@@ -180,6 +192,11 @@ class Trainer:
                 }
                 writer.writerow(metrics)
                 stream.flush()
+                if board is not None:
+                    for key in METRICS[2:]:
+                        board.add_scalar(f'{TENSORBOARD_GROUPS[key]}/{key}', metrics[key],
+                                         self.global_step)
+                    board.flush()
                 if self.update % config.checkpoint_every == 0:
                     self.save()
                 if not self.quiet:
@@ -187,6 +204,8 @@ class Trainer:
                           f'steps  return {metrics["episode_return"]:8.3f}  success '
                           f'{metrics["success_rate"]:5.2f}  std {metrics["action_std"]:.3f}  '
                           f'{metrics["steps_per_second"]:6.0f} steps/s', flush=True)
+        if board is not None:
+            board.close()
         self.save()
         self.save('final.pt')
         self.envs.close()
