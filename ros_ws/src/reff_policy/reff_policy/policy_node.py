@@ -6,7 +6,19 @@ streams the checkpoint expects (``scan/<category>`` for its categories,
 ``imu/data_raw``, ``imu/mag``, ``odom``), assembles one observation per stamp
 exactly as the Gymnasium env lays it out, and publishes ``cmd_vel``
 (geometry_msgs/Twist, linear.x m/s and angular.z rad/s) with the deterministic
-mean action, once per observation (the control rate is the sensor rate).
+mean action, once per observation (the control rate is the sensor rate). With
+``use_step_records`` (the stack sets it) it also waits for the simulator's
+``reff/step`` record of each stamp and sends nothing for the final observation
+of an episode: the simulator starts the next episode by itself, and a command
+sent then would shift every later action by one step.
+
+``mode:=train`` trains the policy online instead (:mod:`reff_policy.online_ppo`):
+it samples actions, takes each step's reward from the step record
+(``r_ext``) plus ``alpha`` times the reward node's r_int (``reff/reward``,
+stamped like the scans; ``use_r_int``), updates every ``rollout_steps``
+transitions with the trainer's PPO update, writes ``output`` after every
+``checkpoint_every`` updates and at the end, then stops commanding and exits.
+Run it with sim_node in lockstep (``reff_stack --lockstep --train``).
 
 It refuses, with a clear message, a checkpoint whose categories differ from the
 ``categories`` parameter, and scans whose beam count differs from the
@@ -14,22 +26,26 @@ checkpoint's bins.
 """
 
 from pathlib import Path
+import re
 
-from geometry_msgs.msg import Twist
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
 import torch
 
 from reff_policy.checkpoint import load_checkpoint
+from reff_policy.config import TrainConfig
+from reff_policy.online_ppo import OnlinePPO
 from reff_reward import qos
 from reff_reward.conversions import scan_problem, scan_ranges, time_to_ns, vector3_array
 from reff_reward.discovery import spin_node
 from reff_reward.scan_model import scan_to_vicinity
 from reff_sim.point_robot import PointRobotConfig
-from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT
+from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT, read_record
 
 # The action scale and magnetometer unit are the simulator's, so a policy trained in it
 # reads and drives the topics exactly as it read and drove the env.
@@ -49,9 +65,18 @@ class PolicyNode(Node):
             read_only=True)).value
         reliable = self.declare_parameter('reliable', False, ParameterDescriptor(
             description='reliable deep queues (lockstep runs)', read_only=True)).value
+        self.use_step_records = self.declare_parameter(
+            'use_step_records', False, ParameterDescriptor(
+                description="wait for each stamp's reff/step record; no command at episode ends",
+                read_only=True)).value
+        self.mode = self.declare_parameter('mode', 'run', ParameterDescriptor(
+            description="'run' (mean action) or 'train' (online PPO)", read_only=True)).value
+        if self.mode not in ('run', 'train'):
+            raise ValueError(f"mode must be 'run' or 'train', got {self.mode!r}")
         if not checkpoint:
             raise ValueError('policy_node needs the checkpoint parameter')
         self.model, self.layout, _ = load_checkpoint(Path(checkpoint))
+        train = self._declare_training_parameters() if self.mode == 'train' else None
         torch.set_num_threads(1)
         wanted = tuple(c for c in categories if c)
         if wanted and wanted != self.layout.categories:
@@ -73,11 +98,66 @@ class PolicyNode(Node):
             Twist, 'cmd_vel', qos.LOCKSTEP if reliable else qos.RELIABLE)
         self._needed = {('scan', c) for c in range(len(self.layout.categories))} | {
             'imu', 'mag', 'odom'}
+        if self.mode == 'train':
+            self.use_step_records = True
+        record_qos = qos.LOCKSTEP if reliable else qos.RELIABLE
+        if self.use_step_records:
+            self._step_subscription = self.create_subscription(
+                DiagnosticArray, 'reff/step', lambda m: self._store('record', m), record_qos)
+            self._needed.add('record')
+        self.learner = None
+        self.finished = False
+        if train is not None:
+            config, self.output, self.alpha, self.use_r_int, self.checkpoint_every = train
+            self.learner = OnlinePPO(self.model, self.layout, config)
+            self.model.train()
+            if self.use_r_int:
+                self._reward_subscription = self.create_subscription(
+                    Vector3Stamped, 'reff/reward', lambda m: self._store('reward', m),
+                    record_qos)
+                self._needed.add('reward')
         self._pending: dict[int, dict] = {}
+        self._last_observation: np.ndarray | None = None
         self.actions_sent = 0
         self.refused = 0
         self.get_logger().info(f'{checkpoint}: {self.layout.task}, categories '
                                f'{", ".join(self.layout.categories)}, {self.layout.num_bins} bins')
+
+    def _declare_training_parameters(self) -> tuple[TrainConfig, Path, float, bool, int]:
+        defaults = TrainConfig()
+
+        def declare(name: str, default: object, text: str, **ranges: object) -> object:
+            return self.declare_parameter(name, default, ParameterDescriptor(
+                description=text, read_only=True, **ranges)).value
+
+        def positive(limit: int) -> dict:
+            return {'integer_range': [IntegerRange(from_value=1, to_value=limit, step=1)]}
+
+        output = Path(declare('output', 'runs/online/policy.pt', 'checkpoint to write'))
+        total_steps = declare('total_steps', 100_000, 'transitions to learn from',
+                              **positive(10**9))
+        rollout = declare('rollout_steps', defaults.rollout_steps,
+                          'transitions per update', **positive(10**7))
+        minibatch = declare('minibatch_size', defaults.minibatch_size, 'minibatch size',
+                            **positive(10**7))
+        epochs = declare('epochs', defaults.epochs, 'epochs per update', **positive(100))
+        rate = declare('learning_rate', defaults.learning_rate, 'Adam learning rate',
+                       floating_point_range=[FloatingPointRange(from_value=1e-7,
+                                                                to_value=1.0)])
+        seed = declare('seed', 1, 'seed of the action sampling and minibatch order')
+        alpha = declare('alpha', defaults.alpha, 'weight of r_int in the training reward',
+                        floating_point_range=[FloatingPointRange(from_value=0.0,
+                                                                 to_value=1e6)])
+        use_r_int = declare('use_r_int', True, "add alpha * the reward node's r_int")
+        every = declare('checkpoint_every', 1, 'write the checkpoint every N updates',
+                        **positive(10**6))
+        task, level = re.fullmatch(r'([a-z]+)(\d)', self.layout.task).groups()
+        config = TrainConfig(task=task, level=int(level),
+                             method='reff' if use_r_int else 'ppo', seed=seed,
+                             total_steps=total_steps, num_envs=1, rollout_steps=rollout,
+                             minibatch_size=min(minibatch, rollout), epochs=epochs,
+                             learning_rate=rate, alpha=alpha, output=str(output.parent))
+        return config, output, alpha, use_r_int, every
 
     def _store(self, key: object, message: object) -> None:
         stamp = time_to_ns(message.header.stamp)
@@ -114,15 +194,68 @@ class PolicyNode(Node):
         return np.concatenate([sensors, np.concatenate(lidar)]).astype(np.float32)
 
     def _act(self, entry: dict) -> None:
+        record = read_record(entry['record']) if self.use_step_records else None
+        ended = record is not None and (record['terminated'] or record['truncated'])
         observation = self.observation(entry)
         if observation is None:
             return
+        if self.learner is not None:
+            self._learn(entry, record, observation)
+            return
+        if ended:
+            return  # the simulator starts the next episode without a command
         action = self.model.act_deterministic(torch.from_numpy(observation)[None])[0].numpy()
+        self._command(action)
+
+    def _command(self, action: np.ndarray) -> None:
         command = Twist()
         command.linear.x = float(action[0]) * ROBOT.max_speed
         command.angular.z = float(action[1]) * ROBOT.max_yaw_rate
         self._cmd_publisher.publish(command)
         self.actions_sent += 1
+
+    def _learn(self, entry: dict, record: dict, observation: np.ndarray) -> None:
+        learner = self.learner
+        if self.finished:
+            return
+        if learner.waiting:
+            if record['episode_start']:
+                # A reset mid-episode (the reset service): cut the old episode there.
+                learner.feedback(0.0, False, True, self._last_observation)
+            else:
+                reward = float(record['r_ext'])
+                if self.use_r_int:
+                    reward += self.alpha * float(entry['reward'].vector.y)
+                learner.feedback(reward, bool(record['terminated']), bool(record['truncated']),
+                                 observation)
+        self._last_observation = observation
+        if record['terminated'] or record['truncated']:
+            return
+        if learner.finished:
+            self._finish()
+            return
+        before = learner.update
+        action = learner.act(observation)
+        if learner.update != before:
+            losses = learner.last_losses
+            returns = learner.episode_returns[-10:]
+            self.get_logger().info(
+                f'update {learner.update}: {learner.global_step} steps, '
+                f'{len(learner.episode_returns)} episodes, return (last 10) '
+                f'{np.mean(returns) if returns else float("nan"):.3f}, value loss '
+                f'{losses["value_loss"]:.4f}, std {losses["action_std"]:.3f}')
+            if learner.update % self.checkpoint_every == 0:
+                learner.save(self.output)
+            if learner.finished:
+                self._finish()
+                return
+        self._command(action)
+
+    def _finish(self) -> None:
+        path = self.learner.save(self.output)
+        self.finished = True
+        self.get_logger().info(f'training done after {self.learner.update} updates '
+                               f'({self.learner.global_step} steps); wrote {path}')
 
 
 def main(args: list[str] | None = None) -> None:

@@ -48,9 +48,19 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
         'reward_node': command('reff_reward.reward_node', {
             'categories': categories, 'use_step_records': 'true', 'reliable': lockstep,
             'max_dist': '3.0'}),
-        'policy_node': command('reff_policy.policy_node', {
-            'checkpoint': str(checkpoint), 'reliable': lockstep}),
+        'policy_node': command('reff_policy.policy_node', dict({
+            'checkpoint': str(checkpoint), 'reliable': lockstep, 'use_step_records': 'true'},
+            **_training_parameters(args))),
     }
+
+
+def _training_parameters(args: argparse.Namespace) -> dict[str, str]:
+    if not getattr(args, 'train', False):
+        return {}
+    return {'mode': 'train', 'output': str(args.output), 'total_steps': str(args.total_steps),
+            'rollout_steps': str(args.rollout_steps),
+            'minibatch_size': str(min(args.rollout_steps, 2048)),
+            'use_r_int': 'false' if args.no_r_int else 'true', 'seed': str(args.seed + 1)}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,8 +77,21 @@ def build_parser() -> argparse.ArgumentParser:
                         help='advance one step per policy command (no samples lost)')
     parser.add_argument('--checkpoint', type=Path, default=None,
                         help='policy checkpoint; a random policy if omitted')
+    parser.add_argument('--max-episode-steps', type=int, default=None,
+                        help="the simulator's time limit (default: the task's 1000)")
     parser.add_argument('--duration', type=float, default=None,
                         help='stop after this many seconds (default: run until Ctrl-C)')
+    training = parser.add_argument_group('online training (policy_node mode:=train)')
+    training.add_argument('--train', action='store_true',
+                          help='train the policy over the topics (needs --lockstep); the '
+                               'stack stops when training is done')
+    training.add_argument('--total-steps', type=int, default=100_000)
+    training.add_argument('--rollout-steps', type=int, default=2000,
+                          help='transitions per PPO update')
+    training.add_argument('--output', type=Path, default=Path('runs/online/policy.pt'),
+                          help='checkpoint the training writes')
+    training.add_argument('--no-r-int', action='store_true',
+                          help='train on r_ext alone (plain PPO)')
     return parser
 
 
@@ -115,7 +138,10 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[st
 
 def main(argv: list[str] | None = None) -> int:
     """Run the stack until Ctrl-C or the duration passes; return non-zero if a node failed."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.train and not args.lockstep:
+        parser.error('--train needs --lockstep (one step per command, nothing lost)')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     with tempfile.TemporaryDirectory(prefix='reff_stack_') as scratch:
         checkpoint = args.checkpoint
@@ -131,6 +157,10 @@ def main(argv: list[str] | None = None) -> int:
             begin = time.monotonic()
             while args.duration is None or time.monotonic() - begin < args.duration:
                 failed = next((n for n, p in processes.items() if p.poll() is not None), None)
+                if failed == 'policy_node' and args.train and processes[failed].returncode == 0:
+                    print(f'reff_stack: training done; checkpoint {args.output}')
+                    failed = None
+                    break
                 if failed:
                     print(f'reff_stack: {failed} exited with {processes[failed].returncode}',
                           file=sys.stderr)

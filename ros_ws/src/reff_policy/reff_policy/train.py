@@ -28,9 +28,8 @@ from torch.utils.tensorboard import SummaryWriter
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
 from reff_policy.config import parser_for, TrainConfig
-from reff_policy.ppo import (
-    bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
-    normalize, value_loss)
+from reff_policy.ppo import bootstrap_truncated, explained_variance, generalized_advantages
+from reff_policy.ppo_update import ppo_update
 from reff_reward.intrinsic_reward import RewardWeights
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
@@ -225,33 +224,9 @@ class Trainer:
     def _update(self, observations: torch.Tensor, actions: torch.Tensor,
                 old_log_probs: torch.Tensor, advantages: torch.Tensor,
                 returns: torch.Tensor) -> dict[str, float]:
-        config = self.config
-        count = observations.shape[0]
-        generator = torch.Generator().manual_seed(config.seed * 100003 + self.update)
-        totals = {'policy_loss': 0.0, 'value_loss': 0.0, 'entropy': 0.0}
-        batches = 0
-        for _ in range(config.epochs):
-            order = torch.randperm(count, generator=generator)
-            for start in range(0, count, config.minibatch_size):
-                index = order[start:start + config.minibatch_size]
-                distribution, value = self.model(observations[index])
-                new_log_prob = distribution.log_prob(actions[index]).sum(-1)
-                entropy = distribution.entropy().sum(-1).mean()
-                policy = clipped_policy_loss(new_log_prob, old_log_probs[index],
-                                             normalize(advantages[index]), config.clip)
-                critic = value_loss(value, returns[index])
-                loss = policy + config.value_coefficient * critic - config.entropy * entropy
-                self.optimizer.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.model.parameters(), config.max_grad_norm)
-                self.optimizer.step()
-                totals['policy_loss'] += policy.item()
-                totals['value_loss'] += critic.item()
-                totals['entropy'] += entropy.item()
-                batches += 1
-        result = {key: value / batches for key, value in totals.items()}
-        result['action_std'] = self.model.log_std.detach().exp().mean().item()
-        return result
+        return ppo_update(self.model, self.optimizer, self.config,
+                          self.config.seed * 100003 + self.update, observations, actions,
+                          old_log_probs, advantages, returns)
 
 
 def _mean(values: list) -> float:

@@ -53,8 +53,9 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> N
         node = make_node()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        # A bounded wait: Python runs the signal handler only between waits.
-        while True:
+        # A bounded wait: Python runs the signal handler only between waits. A node
+        # that sets ``finished`` (policy_node after online training) ends the loop.
+        while not getattr(node, 'finished', False):
             executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
