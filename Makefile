@@ -47,10 +47,13 @@ sample-bag: $(STAMP)
 	  --output reports/sample_navigation1
 
 bench: $(STAMP)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
 	$(VPY) bench/bench_reward_core.py
 	$(VPY) bench/bench_sim.py
 	$(VPY) bench/bench_nodes.py
 	$(VPY) bench/bench_bags.py
+	$(VPY) bench/bench_train.py
+	$(VPY) bench/bench_ppo_peer.py
 
 lint: $(STAMP)
 	$(VPY) -m flake8

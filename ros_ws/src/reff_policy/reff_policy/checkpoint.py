@@ -43,6 +43,7 @@ def save_checkpoint(path: Path, model: ActorCritic, layout: ObservationLayout,
         'format': FORMAT,
         'layout': {**asdict(layout), 'categories': list(layout.categories)},
         'hidden': model.trunk[0].out_features,
+        'action_size': model.actor.out_features,
         'state_dict': model.state_dict(),
         'extra': extra or {},
     }
@@ -69,7 +70,8 @@ def load_checkpoint(path: Path) -> tuple[ActorCritic, ObservationLayout, dict]:
     layout = ObservationLayout(task=raw['task'], categories=tuple(raw['categories']),
                                num_bins=int(raw['num_bins']),
                                sensor_size=int(raw['sensor_size']))
-    model = ActorCritic(layout.size, hidden=int(payload['hidden']))
+    model = ActorCritic(layout.size, int(payload.get('action_size', 2)),
+                        hidden=int(payload['hidden']))
     model.load_state_dict(payload['state_dict'])
     model.eval()
     return model, layout, payload.get('extra', {})

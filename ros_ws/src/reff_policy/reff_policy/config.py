@@ -63,6 +63,9 @@ class TrainConfig:
     """Folder for the run's CSV metrics and checkpoints."""
     checkpoint_every: int = 5
     """Write a checkpoint every this many updates (and at the end)."""
+    gym_env: str = ''
+    """Any Gymnasium id with a Box action space instead of the task (the PPO peer check
+    against Stable-Baselines3); actions are rescaled from [-1, 1]; not with reff."""
     tensorboard: bool = True
     """Also write the metrics as TensorBoard event files (``--no-tensorboard``: CSV only)."""
     extra: dict = field(default_factory=dict)
@@ -75,6 +78,8 @@ class TrainConfig:
                      'threads', 'checkpoint_every', 'hidden'):
             if getattr(self, name) < 1:
                 raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')
+        if self.gym_env and self.method == 'reff':
+            raise ValueError('gym_env runs plain PPO: use method ppo or ppo_ent')
         if self.reward_mode not in ('sparse', 'dense'):
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
 
@@ -87,13 +92,14 @@ class TrainConfig:
 
     @property
     def env_id(self) -> str:
-        """Return the Gymnasium id of the task."""
-        return f'reff/{self.task.capitalize()}{self.level}-v0'
+        """Return the Gymnasium id of the task (or ``gym_env``)."""
+        return self.gym_env or f'reff/{self.task.capitalize()}{self.level}-v0'
 
     @property
     def run_name(self) -> str:
         """Return the run's name: task__method__seed."""
-        return f'{self.task}{self.level}__{self.method}__{self.seed}'
+        task = self.gym_env.replace('/', '_') or f'{self.task}{self.level}'
+        return f'{task}__{self.method}__{self.seed}'
 
 
 def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:

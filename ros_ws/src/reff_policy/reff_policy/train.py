@@ -53,6 +53,9 @@ def seed_everything(seed: int) -> None:
 def make_envs(config: TrainConfig) -> gymnasium.vector.VectorEnv:
     """Return the training vector env (with the R_eff reward for method 'reff')."""
     def make() -> gymnasium.Env:
+        if config.gym_env:
+            env = gymnasium.wrappers.RescaleAction(gymnasium.make(config.gym_env), -1.0, 1.0)
+            return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
                              reward_mode=config.reward_mode)
         # Episode statistics of the env's own r_ext, whatever the training reward adds.
@@ -77,10 +80,16 @@ class Trainer:
         seed_everything(config.seed)
         self.envs = make_envs(config)
         base = self.envs.unwrapped
-        categories = base.get_attr('categories')[0]
-        num_bins = base.get_attr('num_bins')[0]
-        self.layout = ObservationLayout(f'{config.task}{config.level}', categories, num_bins)
-        self.model = ActorCritic(self.layout.size, hidden=config.hidden)
+        self.action_size = int(self.envs.single_action_space.shape[0])
+        if config.gym_env:
+            size = int(np.prod(self.envs.single_observation_space.shape))
+            self.layout = ObservationLayout(config.gym_env, (), 0, sensor_size=size)
+        else:
+            categories = base.get_attr('categories')[0]
+            num_bins = base.get_attr('num_bins')[0]
+            self.layout = ObservationLayout(f'{config.task}{config.level}', categories,
+                                            num_bins)
+        self.model = ActorCritic(self.layout.size, self.action_size, hidden=config.hidden)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate,
                                           eps=1e-5)
         self.folder = Path(config.output) / config.run_name
@@ -119,7 +128,7 @@ class Trainer:
         envs_count, horizon = config.num_envs, config.rollout_steps
         size = self.layout.size
         observations = torch.zeros((horizon, envs_count, size))
-        actions = torch.zeros((horizon, envs_count, 2))
+        actions = torch.zeros((horizon, envs_count, self.action_size))
         log_probs = torch.zeros((horizon, envs_count))
         rewards = torch.zeros((horizon, envs_count))
         values = torch.zeros((horizon, envs_count))
@@ -171,7 +180,8 @@ class Trainer:
                     _, next_value = self.model(observation)
                 advantages, returns = generalized_advantages(
                     rewards, values, next_value, ends, config.gamma, config.gae_lambda)
-                losses = self._update(observations.reshape(-1, size), actions.reshape(-1, 2),
+                losses = self._update(observations.reshape(-1, size),
+                                      actions.reshape(-1, self.action_size),
                                       log_probs.reshape(-1), advantages.reshape(-1),
                                       returns.reshape(-1))
                 self.update += 1
