@@ -183,3 +183,17 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
                  '256', '--episodes', '1', '--train-args', small,
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'again')]) == 0
     assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
+
+
+def test_any_gymnasium_box_env_trains_for_the_peer_check(tmp_path):
+    with pytest.raises(ValueError, match='plain PPO'):
+        TrainConfig(gym_env='Pendulum-v1', method='reff')
+    config = TrainConfig(gym_env='Pendulum-v1', method='ppo', total_steps=256, num_envs=2,
+                         rollout_steps=64, minibatch_size=64, epochs=1, output=str(tmp_path),
+                         tensorboard=False)
+    trainer = Trainer(config, quiet=True)
+    metrics = trainer.run()
+    assert trainer.action_size == 1 and metrics['global_step'] == 256
+    model, layout, _ = load_checkpoint(trainer.folder / 'final.pt')
+    assert layout.size == 3 and model.actor.out_features == 1
+    assert trainer.folder.name == 'Pendulum-v1__ppo__1'
