@@ -183,3 +183,29 @@ def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int(
         new = again[stamp]
         assert new[1] == intrinsic and new[2] == kappa
         assert new[0] == resistance or (math.isinf(new[0]) and math.isinf(resistance))
+
+
+def test_player_loops_a_bag(tmp_path):
+    from rclpy.serialization import serialize_message
+
+    from reff_bags.bag_writer import BagWriter
+    from reff_bags.qos_profiles import profile_to_dict
+
+    with BagWriter(tmp_path / 'short') as writer:
+        channel = writer.add_topic('/test/loop', 'std_msgs/msg/String',
+                                   [profile_to_dict(qos.RELIABLE)])
+        for k in range(10):
+            writer.write(channel, serialize_message(String(data=str(k))), k * 10_000_000)
+    with ros_context() as context:
+        probe = Probe(context, 'listener')
+        heard = probe.listen(String, '/test/loop', qos.RELIABLE)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(probe.node)
+        player = start('reff_bags.player_node', f'bag:={tmp_path / "short"}', 'loop:=true',
+                       'wait_for_subscribers:=true')
+        assert spin_until(executor, lambda: len(heard) >= 35, timeout=60.0)
+        player.send_signal(signal.SIGINT)
+        output, _ = player.communicate(timeout=30)
+    assert player.returncode == 0, output
+    values = [int(m.data) for m in heard]
+    assert values[:30] == list(range(10)) * 3
