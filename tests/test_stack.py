@@ -34,15 +34,16 @@ def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
             commands = probe.listen(Twist, 'cmd_vel', qos.RELIABLE)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(probe.node)
+            # Generous: a fresh clone compiles the kernels in all three processes first.
             assert spin_until(executor, lambda: len(rewards) >= 25 and len(commands) >= 25,
-                              60.0), (len(rewards), len(commands))
+                              240.0), (len(rewards), len(commands))
             assert all(not math.isnan(m.vector.y) for m in rewards)
             stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in rewards]
             assert stamps == sorted(stamps)
             probe.node.destroy_node()
     finally:
         stack.send_signal(signal.SIGINT)
-        output, _ = stack.communicate(timeout=60)
+        output, _ = stack.communicate(timeout=120)
     assert stack.returncode == 0, output
     assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in output, output
 
@@ -89,7 +90,8 @@ def test_reward_node_on_the_real_recording(real_scans):
         for k, scan in enumerate(scans):
             due = time.monotonic() + period
             scan_topic.publish(scan)
-            assert spin_until(executor, lambda: len(outputs) == k + 1, 5.0), f'scan {k}'
+            # The first scans may compile kernels (a fresh clone): wait as long as needed.
+            assert spin_until(executor, lambda: len(outputs) == k + 1, 60.0), f'scan {k}'
             while time.monotonic() < due:
                 executor.spin_once(timeout_sec=0.005)
         assert len(outputs) == len(scans) == 360
