@@ -29,7 +29,7 @@ from reff_bags.bag_evaluation import (
     evaluate_bag, markdown, RunLoader, split_episodes, write_report)
 from reff_bags.bag_reader import BagReader
 from reff_bags.run_figures import graphs_at, read_worlds, trace_figure, world_figure
-from reff_policy.stack import node_commands, start_processes, stop
+from reff_policy.stack import node_commands, start_processes, start_stack, stop
 from reff_reward import qos
 from reff_reward.scan_set_reward import ScanSetSettings
 from reff_sim.sim_node import read_record
@@ -141,8 +141,7 @@ def run_demo(args: argparse.Namespace) -> int:
         sys.executable, '-m', 'reff_bags.recorder_node', '--ros-args',
         '-p', f'output:={bag}', '-p', 'flush_period:=0.5', '-p', 'discovery_period:=0.1']},
         logs)
-    if not _wait_for_line(logs / 'recorder_node.log', 'recording', recorder['recorder_node'],
-                          30.0):
+    if recorder.wait_ready(['recorder_node'], 120.0) or recorder['recorder_node'].poll():
         stop(recorder)
         print(f'reff_demo: the recorder did not start; see {logs / "recorder_node.log"}',
               file=sys.stderr)
@@ -151,7 +150,9 @@ def run_demo(args: argparse.Namespace) -> int:
     stack_args = argparse.Namespace(task=args.task, level=args.level, seed=args.seed,
                                     rate=50.0, lockstep=True,
                                     max_episode_steps=args.max_episode_steps)
-    nodes = start_processes(node_commands(stack_args, args.checkpoint.resolve()), logs)
+    print('      waiting for sim_node and reward_node to come up (a first start compiles '
+          'their kernels), then starting policy_node', flush=True)
+    nodes = start_stack(node_commands(stack_args, args.checkpoint.resolve()), logs)
     print(f'[2/4] running {args.episodes} episode(s)', flush=True)
     failed = None
     try:

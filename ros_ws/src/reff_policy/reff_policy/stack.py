@@ -95,29 +95,73 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _forward(name: str, stream: object, sink: object | None) -> None:
+READY_LINES = {'sim_node': 'categories', 'reward_node': 'listening on',
+               'policy_node': 'bins', 'recorder_node': 'recording'}
+"""What each node logs once it is up (its start-up line)."""
+
+
+def _forward(name: str, stream: object, sink: object | None, ready: threading.Event) -> None:
+    text = READY_LINES.get(name)
     for line in iter(stream.readline, ''):
+        if text is not None and text in line:
+            ready.set()
         if sink is None:
             print(f'[{name}] {line}', end='', flush=True)
         else:
             sink.write(line)
             sink.flush()
+    ready.set()  # the process ended: nobody should wait for it any longer
 
 
-def start_processes(commands: dict[str, list[str]], log_folder: Path | None = None
-                    ) -> dict[str, subprocess.Popen]:
+class NodeProcesses(dict):
+    """The started processes by name, with an event per process set once it is up."""
+
+    def __init__(self) -> None:
+        """Start empty."""
+        super().__init__()
+        self.ready: dict[str, threading.Event] = {}
+
+    def wait_ready(self, names: list[str], timeout: float) -> list[str]:
+        """Wait until ``names`` are up (or exited); return those that are still not."""
+        deadline = time.monotonic() + timeout
+        for name in names:
+            self.ready[name].wait(max(0.0, deadline - time.monotonic()))
+        return [n for n in names if not self.ready[n].is_set()]
+
+
+def start_processes(commands: dict[str, list[str]], log_folder: Path | None = None,
+                    processes: NodeProcesses | None = None) -> NodeProcesses:
     """Start each command; forward its output with a ``[name]`` prefix, or to a log file."""
-    processes = {}
+    processes = NodeProcesses() if processes is None else processes
     for name, command in commands.items():
         processes[name] = subprocess.Popen(command, stdout=subprocess.PIPE,
                                            stderr=subprocess.STDOUT, text=True)
+        processes.ready[name] = threading.Event()
         sink = None
         if log_folder is not None:
             log_folder.mkdir(parents=True, exist_ok=True)
             sink = open(log_folder / f'{name}.log', 'w', encoding='utf-8')
-        threading.Thread(target=_forward, args=(name, processes[name].stdout, sink),
+        threading.Thread(target=_forward, args=(name, processes[name].stdout, sink,
+                                                processes.ready[name]),
                          daemon=True).start()
     return processes
+
+
+def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
+                timeout: float = 300.0) -> NodeProcesses:
+    """Start sim_node and reward_node, and policy_node only once both are up.
+
+    In lockstep nothing moves before the policy's first command, so no step goes
+    by before the reward node listens (its first start compiles kernels, which
+    can take a minute on a loaded machine).
+    """
+    first = {n: c for n, c in commands.items() if n != 'policy_node'}
+    processes = start_processes(first, log_folder)
+    late = processes.wait_ready(list(first), timeout)
+    if late:
+        print(f'reff_stack: {", ".join(late)} not up after {timeout:g} s; starting the policy '
+              'anyway', file=sys.stderr)
+    return start_processes({'policy_node': commands['policy_node']}, log_folder, processes)
 
 
 def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[str, int]:
@@ -151,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
             checkpoint = Path(scratch) / 'random_policy.pt'
             save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
                             {'note': 'randomly initialised'})
-        processes = start_processes(node_commands(args, checkpoint))
+        processes = start_stack(node_commands(args, checkpoint))
         failed = None
         try:
             begin = time.monotonic()
