@@ -3,6 +3,8 @@ SHELL := /bin/bash
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 VPY := $(VENV)/bin/python
+# The demo needs the runtime requirements only; the tests add the dev ones on top.
+RUNTIME_STAMP := $(VENV)/.installed-runtime
 STAMP := $(VENV)/.installed
 PACKAGES := $(wildcard ros_ws/src/*/setup.py)
 REAL_SCANS ?= ../shared/data/real_scans
@@ -19,29 +21,33 @@ export OPENBLAS_NUM_THREADS ?= 1
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-dev.txt $(PACKAGES)
+$(RUNTIME_STAMP): requirements.txt $(PACKAGES)
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' || \
 	  { echo "reff needs Python 3.11 (found $$($(PYTHON) --version)); set PYTHON=..." >&2; exit 1; }
 	@test -x $(VPY) || $(PYTHON) -m venv $(VENV)
-	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(VPY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation \
 	  $(foreach p,$(PACKAGES),-e $(dir $(p)))
+	@touch $(RUNTIME_STAMP)
+
+$(STAMP): $(RUNTIME_STAMP) requirements-dev.txt
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
 	@touch $(STAMP)
 
 test: $(STAMP)
 	$(VPY) -m pytest $(PYTEST_ARGS)
 
-demo: $(STAMP)
+demo: $(RUNTIME_STAMP)
 	$(VENV)/bin/reff_demo $(DEMO_ARGS)
 
 # The reward core over a real robot's LiDAR recording (no simulator, no ROS graph).
-demo-real: $(STAMP)
+demo-real: $(RUNTIME_STAMP)
 	@test -d $(REAL_SCANS)/ccny_scan_tools_demo_ros2 || \
 	  { echo "make demo-real: the real recording is missing at $(REAL_SCANS); set REAL_SCANS=..." >&2; exit 1; }
 	$(VENV)/bin/scan_trace $(REAL_SCANS)/ccny_scan_tools_demo_ros2 --every 20
 
 # Regenerates bags/sample_navigation1 (used by the tests and the README).
-sample-bag: $(STAMP)
+sample-bag: $(RUNTIME_STAMP)
 	rm -rf bags/sample_navigation1
 	$(VENV)/bin/reff_demo --episodes 2 --seed 1 --bag bags/sample_navigation1 \
 	  --output reports/sample_navigation1
