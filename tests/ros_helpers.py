@@ -2,6 +2,8 @@
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+import os
+import random
 import time
 
 import rclpy
@@ -11,10 +13,10 @@ from rclpy.node import Node
 
 
 @contextmanager
-def ros_context() -> Iterator[Context]:
-    """Yield a private, initialised rclpy context (domain from ROS_DOMAIN_ID, loopback)."""
+def ros_context(domain_id: int | None = None) -> Iterator[Context]:
+    """Yield a private, initialised rclpy context (ROS_DOMAIN_ID's domain unless given)."""
     context = Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, domain_id=domain_id)
     try:
         yield context
     finally:
@@ -43,3 +45,9 @@ class Probe:
         received = self.messages.setdefault(topic, [])
         self.node.create_subscription(message_type, topic, received.append, qos)
         return received
+
+
+def fresh_domain() -> int:
+    """Return a domain id other than this test run's, for a test that must hear no one else."""
+    taken = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    return random.SystemRandom().choice([d for d in range(1, 102) if d != taken])

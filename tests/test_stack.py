@@ -6,6 +6,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from geometry_msgs.msg import PointStamped, Twist, Vector3Stamped
@@ -19,16 +20,24 @@ from sensor_msgs.msg import LaserScan
 
 from reff_reward import qos
 from reff_reward.reward_node import RewardNode
-from ros_helpers import Probe, ros_context, spin_until
+from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 BIN = Path(sys.executable).parent
 
 
 def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
+    # Its own domain: no process left over from another test can join this graph.
+    domain = fresh_domain()
     stack = subprocess.Popen([str(BIN / 'reff_stack'), '--rate', '50'], stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
+                             stderr=subprocess.STDOUT, text=True,
+                             env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    # Read the stack's output as it comes, so that a full pipe never stalls the nodes.
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(stack.stdout.readline, '')),
+                              daemon=True)
+    reader.start()
     try:
-        with ros_context() as context:
+        with ros_context(domain) as context:
             probe = Probe(context)
             rewards = probe.listen(Vector3Stamped, 'reff/reward', qos.RELIABLE)
             commands = probe.listen(Twist, 'cmd_vel', qos.RELIABLE)
@@ -43,7 +52,9 @@ def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
             probe.node.destroy_node()
     finally:
         stack.send_signal(signal.SIGINT)
-        output, _ = stack.communicate(timeout=120)
+        stack.wait(timeout=120)
+        reader.join(timeout=10)
+    output = ''.join(lines)
     assert stack.returncode == 0, output
     assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in output, output
 
@@ -68,7 +79,7 @@ def read_real_scans(bag: Path) -> list[LaserScan]:
 
 def test_reward_node_on_the_real_recording(real_scans):
     scans = read_real_scans(real_scans / 'ccny_scan_tools_demo_ros2')
-    with ros_context() as context:
+    with ros_context(fresh_domain()) as context:
         reward = RewardNode(context=context, parameter_overrides=[
             Parameter('categories', value=['obstacles']), Parameter('goal_category', value=''),
             Parameter('publish_graph', value=True)])

@@ -15,6 +15,7 @@ import argparse
 import os
 from pathlib import Path
 import shutil
+import signal
 import sys
 import time
 
@@ -223,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         print('reff_demo: --episodes must be at least 1', file=sys.stderr)
         return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with it ignored
     return run_demo(args)
 
 

@@ -148,7 +148,8 @@ def start_processes(commands: dict[str, list[str]], log_folder: Path | None = No
 
 
 def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
-                timeout: float = 300.0) -> NodeProcesses:
+                timeout: float = 300.0, processes: NodeProcesses | None = None
+                ) -> NodeProcesses:
     """Start sim_node and reward_node, and policy_node only once both are up.
 
     In lockstep nothing moves before the policy's first command, so no step goes
@@ -156,7 +157,7 @@ def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
     can take a minute on a loaded machine).
     """
     first = {n: c for n, c in commands.items() if n != 'policy_node'}
-    processes = start_processes(first, log_folder)
+    processes = start_processes(first, log_folder, processes)
     late = processes.wait_ready(list(first), timeout)
     if late:
         print(f'reff_stack: {", ".join(late)} not up after {timeout:g} s; starting the policy '
@@ -187,6 +188,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.train and not args.lockstep:
         parser.error('--train needs --lockstep (one step per command, nothing lost)')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # Ctrl-C and SIGTERM stop the stack even where the caller started it with SIGINT ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     with tempfile.TemporaryDirectory(prefix='reff_stack_') as scratch:
         checkpoint = args.checkpoint
         if checkpoint is None:
@@ -195,9 +199,10 @@ def main(argv: list[str] | None = None) -> int:
             checkpoint = Path(scratch) / 'random_policy.pt'
             save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
                             {'note': 'randomly initialised'})
-        processes = start_stack(node_commands(args, checkpoint))
+        processes = NodeProcesses()
         failed = None
         try:
+            start_stack(node_commands(args, checkpoint), processes=processes)
             begin = time.monotonic()
             while args.duration is None or time.monotonic() - begin < args.duration:
                 failed = next((n for n, p in processes.items() if p.poll() is not None), None)
