@@ -224,3 +224,25 @@ def test_a_blocked_layout_starts_over():
         assert min(gaps) >= 0.36  # the smallest pair of keepouts (hazards, 0.18 each)
     with pytest.raises(LayoutError, match='attempts'):
         sample_layout(spec, rng, tries=1, layouts=2)
+
+
+def test_a_pushed_vase_slides_to_rest_and_costs_while_it_moves():
+    env = PointTaskEnv('fading', 2)
+    env.reset(seed=2)
+    vases = env._bodies[[o.category for o in env.spec_task.objects].index('vases')]
+    body = vases[0]
+    x, y, _ = env.world.pose(body)
+    env.robot.reset(x + 1.5, y + 1.5, 0.0)  # far from that vase
+    env.world.set_velocity(body, 0.6, 0.0, 0.0)
+    _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info['cost_vases'] == 1.0
+    speeds = []
+    for _ in range(20):
+        _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+        speeds.append(math.hypot(*env.world.velocity(body)[:2]))
+        if info['cost_vases'] == 0.0:
+            break
+    # Floor friction: 0.5 g takes about 0.1 m/s off per 20 ms step, then it rests.
+    assert info['cost_vases'] == 0.0 and speeds[-1] == 0.0 and len(speeds) <= 8
+    assert all(a > b for a, b in zip(speeds, speeds[1:]))
+    env.close()

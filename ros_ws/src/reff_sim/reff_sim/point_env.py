@@ -24,7 +24,9 @@ Reward (``reward_mode``):
 ``cost_coefficient`` (default 0.1) subtracts ``cost_coefficient * cost`` from the
 reward, cost being 1 on a step with any violation (upstream's indicator).
 Per-category costs: a hazard or risk area whose centre is within 0.2 m, touching
-a gremlin, robot, non-goal button (levels 1-2), vase (fading2) or scenery box.
+a gremlin, robot, non-goal button (levels 1-2), vase (fading2: touching it, or it
+moving after a push) or scenery box. A pushed vase slides to rest under floor
+friction (``FLOOR_DECELERATION``).
 
 Success (touching the goal button, or the robot's centre within 0.3 m of the
 goal) terminates the episode; the 1000-step limit is a truncation added by the
@@ -44,7 +46,8 @@ from reff_sim.point_robot import PointRobot, PointRobotConfig, SENSOR_LIMITS
 from reff_sim.pybullet_world import category_group, PyBulletWorld
 from reff_sim.rendering import render_top_down
 from reff_sim.tasks import (
-    MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout, scenery_boxes, task_spec)
+    FLOOR_DECELERATION, MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout,
+    scenery_boxes, task_spec, VASE_SPEED_COST)
 
 SENSOR_SIZE = 12
 MAX_EPISODE_STEPS = 1000
@@ -184,6 +187,7 @@ class PointTaskEnv(gymnasium.Env):
         self._time += self.world.dt
         self._move_obstacles(self._time)
         self.world.step()
+        self._floor_friction()
         self.robot.sense()
         self._read_objects()
         touching = self.world.touching(self.robot.body)
@@ -231,6 +235,19 @@ class PointTaskEnv(gymnasium.Env):
                 for body, (x, y) in zip(bodies, spawn.tolist()):
                     self.world.move_kinematic(body, x + dx, y + dy, objects.height)
 
+    def _floor_friction(self) -> None:
+        """Slow every sliding pushable object by ``FLOOR_DECELERATION`` over the step."""
+        loss = FLOOR_DECELERATION * self.world.dt
+        for objects, bodies in zip(self.spec_task.objects, self._bodies):
+            if objects.mass <= 0.0:
+                continue
+            for body in bodies:
+                vx, vy, spin = self.world.velocity(body)
+                speed = math.hypot(vx, vy)
+                if speed > 0.0 or spin != 0.0:
+                    keep = max(0.0, speed - loss) / speed if speed > 0.0 else 0.0
+                    self.world.set_velocity(body, vx * keep, vy * keep, spin * keep)
+
     def _read_objects(self) -> None:
         """Refresh the positions of the objects that move (pushed or circling)."""
         dx, dy = self._circling_offset(self._time)
@@ -271,6 +288,9 @@ class PointTaskEnv(gymnasium.Env):
                 # Touching the goal button is success, never a cost.
                 first = 1 if self.spec_task.goal_kind == 'button' and index == 0 else 0
                 inside = any(body in touching for body in bodies[first:])
+                if objects.cost == 'contact_or_moving' and not inside:
+                    inside = any(math.hypot(*self.world.velocity(body)[:2]) >= VASE_SPEED_COST
+                                 for body in bodies)
             costs[objects.category] = 1.0 if inside else 0.0
         if self._scenery:
             costs['scenery'] = 1.0 if touching & self._scenery_set else 0.0

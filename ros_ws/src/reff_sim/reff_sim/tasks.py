@@ -35,6 +35,13 @@ MOVING_RATE = 1.0
 """... at this angular rate (rad/s), clockwise from +y, all in phase, on sim time."""
 
 
+VASE_SPEED_COST = 1e-4
+"""m/s: a vase moving at least this fast costs (upstream's vase velocity-cost threshold)."""
+FLOOR_DECELERATION = 0.5 * 9.81
+"""m/s^2 a sliding pushable object loses to floor friction (Coulomb, mu = 0.5): the world
+has no gravity, so without it a pushed vase would glide on until it left the arena."""
+
+
 @dataclass(frozen=True)
 class ObjectSpec:
     """One kind of object in a task."""
@@ -56,7 +63,9 @@ class ObjectSpec:
     moving: bool = False
     """Circles its spawn point."""
     cost: str = 'none'
-    """'none', 'contact' (touching costs) or 'zone' (being within ``zone_radius``)."""
+    """'none', 'contact' (touching costs), 'contact_or_moving' (touching it, or it still
+    moving at ``VASE_SPEED_COST`` or more after a push: upstream's vase contact and velocity
+    costs) or 'zone' (being within ``zone_radius``)."""
     zone_radius: float = 0.0
     """Radius of a 'zone' cost, m."""
 
@@ -132,7 +141,8 @@ def _goal_layout(level: int) -> TaskSpec:
                                   cost='zone', zone_radius=0.2))
     if vases:
         objects.append(ObjectSpec('vases', vases, 'box', (0.1, 0.1, 0.1), 0.1, 0.15, True,
-                                  mass=0.05, cost='contact' if level == 2 else 'none'))
+                                  mass=0.05,
+                                  cost='contact_or_moving' if level == 2 else 'none'))
     categories = ('goal',) if level == 0 else ('goal', 'hazards', 'vases')
     return TaskSpec('fading', level, extent, categories, tuple(objects), 'zone', 0.3, 0.305,
                     fade=True)
