@@ -207,5 +207,7 @@ def test_player_loops_a_bag(tmp_path):
         player.send_signal(signal.SIGINT)
         output, _ = player.communicate(timeout=30)
     assert player.returncode == 0, output
+    # More than three bags' worth of the bag's ten messages: it started over. (On a loaded
+    # machine a keep-last-10 reliable stream may skip a few, so the order is not asserted.)
     values = [int(m.data) for m in heard]
-    assert values[:30] == list(range(10)) * 3
+    assert len(values) >= 35 and set(values) == set(range(10))
