@@ -11,6 +11,7 @@ import time
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
@@ -46,8 +47,12 @@ def wait_for_line(process: subprocess.Popen, text: str, timeout: float = 60.0) -
     raise AssertionError(f'{text!r} never printed:\n' + ''.join(lines))
 
 
+# Reliable with a deep history: a loaded machine must not make the publisher drop samples.
+DEEP_RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
 def published_strings(node, executor, topic: str, values: range, period: float) -> None:
-    publisher = node.create_publisher(String, topic, qos.RELIABLE)
+    publisher = node.create_publisher(String, topic, DEEP_RELIABLE)
     spin_until(executor, lambda: publisher.get_subscription_count() > 0, timeout=20.0)
     for value in values:
         publisher.publish(String(data=str(value)))
@@ -100,7 +105,7 @@ def test_killed_recorder_is_recovered_losing_at_most_the_last_chunk(tmp_path):
         executor.add_node(probe.node)
         published_strings(probe.node, executor, '/test/seq', range(200), 0.002)
         spin_until(executor, lambda: False, timeout=1.0)  # > flush_period: all 200 written
-        publisher = probe.node.create_publisher(String, '/test/seq', qos.RELIABLE)
+        publisher = probe.node.create_publisher(String, '/test/seq', DEEP_RELIABLE)
         for value in range(200, 260):
             publisher.publish(String(data=str(value)))
         recorder.send_signal(signal.SIGKILL)
