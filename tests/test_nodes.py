@@ -16,13 +16,13 @@ from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import ObservationLayout, save_checkpoint
 from reff_policy.policy_node import PolicyNode
 from reff_reward import qos
-from reff_reward.conversions import ns_to_time, scan_ranges, vicinity_to_scan
+from reff_reward.conversions import ns_to_time, read_record, scan_ranges, vicinity_to_scan
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
 from reff_reward.reward_node import RewardNode
 from reff_reward.scan_model import scan_to_vicinity
 from reff_sim.point_env import PointTaskEnv
-from reff_sim.sim_node import read_record, SimNode
+from reff_sim.sim_node import SimNode
 from ros_helpers import Probe, ros_context, spin_until
 
 CATEGORIES = ['buttons', 'goal', 'hazards', 'gremlins']

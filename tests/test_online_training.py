@@ -19,8 +19,9 @@ from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
 from reff_policy.policy_node import PolicyNode
 from reff_reward import qos
+from reff_reward.conversions import read_record
 from reff_sim.point_env import PointTaskEnv
-from reff_sim.sim_node import read_record, SimNode
+from reff_sim.sim_node import SimNode
 from ros_helpers import Probe, ros_context, spin_until
 
 LAYOUT = ObservationLayout('navigation0', ('buttons', 'goal'), 32)

@@ -25,6 +25,7 @@ import sys
 import numpy as np
 
 from reff_bags.bag_reader import BagError, BagReader, MessageDecoder
+from reff_reward.conversions import read_record, time_to_ns
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
 
 LASER_SCAN = 'sensor_msgs/msg/LaserScan'
@@ -99,25 +100,6 @@ def _percentiles(values: list[float]) -> dict:
     return {'median': float(median), 'p25': float(p25), 'p75': float(p75)}
 
 
-def _record_values(message: object) -> dict:
-    """Decode a DiagnosticArray record of sim_node (mirrors reff_sim.sim_node.read_record)."""
-    values: dict = {}
-    for pair in message.status[0].values:
-        text = pair.value
-        if text in ('True', 'False'):
-            values[pair.key] = text == 'True'
-        else:
-            try:
-                values[pair.key] = int(text)
-            except ValueError:
-                values[pair.key] = float(text)
-    return values
-
-
-def _stamp(message: object) -> int:
-    return int(message.header.stamp.sec) * 1_000_000_000 + int(message.header.stamp.nanosec)
-
-
 class RunLoader:
     """Reads a bag into :class:`StepTrace` rows (and the scans, when re-scoring)."""
 
@@ -150,9 +132,9 @@ class RunLoader:
         scans: dict[int, dict] = {}
         for message in self.reader.messages(wanted):
             decoded = decoder.decode(message)
-            stamp = _stamp(decoded)
+            stamp = time_to_ns(decoded.header.stamp)
             if message.topic == self.step_topic:
-                record = _record_values(decoded)
+                record = read_record(decoded)
                 row = rows.setdefault(stamp, StepTrace(stamp))
                 for key in ('episode', 'step', 'episode_start', 'r_ext', 'success',
                             'terminated', 'truncated', 'goal_distance', 'goal_visible', 'x',

@@ -22,7 +22,6 @@ import time
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
@@ -33,7 +32,7 @@ from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import playback_profile
 from reff_reward import qos
 from reff_reward.conversions import ns_to_time
-from reff_reward.discovery import init_for_main
+from reff_reward.discovery import run_node
 
 CLOCK_TOPIC = '/clock'
 
@@ -165,25 +164,8 @@ class PlayerNode(Node):
 def run_player(args: list[str] | None = None,
                overrides: list[Parameter] | None = None) -> int:
     """Play until the bag ends or Ctrl-C; 0 when it played, 1 if damaged, 2 if unusable."""
-    stop = init_for_main(args)
-    node = None
-    code = 0
-    try:
-        node = PlayerNode(parameter_overrides=overrides or [])
-        code = node.play()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if not stop.requested:  # else a Ctrl-C inside rclpy's conversion (see StopRequest)
-            raise
-    except ValueError as error:
-        print(f'player_node: {error}', file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(lambda: PlayerNode(parameter_overrides=overrides or []), PlayerNode.play,
+                    args, 'player_node')[0]
 
 
 def main(args: list[str] | None = None) -> None:

@@ -28,7 +28,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -36,7 +35,7 @@ from reff_bags.bag_writer import BagWriter
 from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import profile_to_dict, subscription_profile
 from reff_reward import qos
-from reff_reward.discovery import init_for_main
+from reff_reward.discovery import run_node
 
 STACK_TOPICS = re.compile(
     r'^/(scan/[^/]+|imu/data_raw|imu/mag|odom|cmd_vel|clock|goal_point|diagnostics'
@@ -184,6 +183,11 @@ class RecorderNode(Node):
         message.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(message)
 
+    def destroy_node(self) -> None:
+        """Close the bag, then the node."""
+        self.close()
+        super().destroy_node()
+
     def close(self) -> None:
         """Close the bag (complete .mcap and metadata.yaml) and log the counts."""
         counts = self.counts()
@@ -201,27 +205,15 @@ class RecorderNode(Node):
 
 def run_recorder(args: list[str] | None = None,
                  overrides: list[Parameter] | None = None) -> int:
-    """Record until Ctrl-C (or SIGTERM); return 0, or 1 when the recording failed."""
-    stop = init_for_main(args)
-    node = None
-    try:
-        node = RecorderNode(parameter_overrides=overrides or [])
+    """Record until Ctrl-C (or SIGTERM); return 0, 1 when the recording failed, 2 if unusable."""
+    def record(node: RecorderNode) -> int:
         while rclpy.ok() and not node.failed:
             rclpy.spin_once(node, timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if not stop.requested:  # else a Ctrl-C inside rclpy's conversion (see StopRequest)
-            raise
-    except ValueError as error:
-        print(f'recorder_node: {error}', file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 1 if node is not None and node.failed else 0
+        return 0
+
+    code, node = run_node(lambda: RecorderNode(parameter_overrides=overrides or []), record,
+                          args, 'recorder_node')
+    return 1 if code == 0 and node is not None and node.failed else code
 
 
 def main(args: list[str] | None = None) -> None:

@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from reff_bags.bag_evaluation import RunLoader, StepTrace
+from reff_bags.bag_evaluation import StepTrace
 from reff_bags.bag_reader import BagReader, MessageDecoder
+from reff_reward.conversions import time_to_ns
 from reff_reward.scan_set_reward import ScanSetReward, ScanSetSettings
 
 WORLD_TOPIC = 'reff/world'
@@ -36,7 +37,7 @@ def read_worlds(reader: BagReader) -> dict[int, list[dict]]:
         decoded = decoder.decode(message)
         items = []
         for marker in decoded.markers:
-            stamp = int(marker.header.stamp.sec) * 10**9 + int(marker.header.stamp.nanosec)
+            stamp = time_to_ns(marker.header.stamp)
             items.append({'ns': marker.ns, 'type': marker.type,
                           'x': marker.pose.position.x, 'y': marker.pose.position.y,
                           'size': marker.scale.x,
@@ -46,12 +47,12 @@ def read_worlds(reader: BagReader) -> dict[int, list[dict]]:
     return worlds
 
 
-def graphs_at(bag: Path, stamps: list[int], settings: ScanSetSettings,
+def graphs_at(scans: dict[int, dict], stamps: list[int], settings: ScanSetSettings,
               rows: dict[int, StepTrace]) -> dict[int, object]:
-    """Return the LidarGraph at each of ``stamps``, replaying each episode's scans up to it."""
-    reader = BagReader(bag)
-    loader = RunLoader(reader, None)
-    _, scans = loader.load(with_scans=True)
+    """Return the LidarGraph at each of ``stamps``, replaying each episode's scans up to it.
+
+    ``rows`` and ``scans`` are what :meth:`RunLoader.load` returns with ``with_scans``.
+    """
     reward = ScanSetReward(settings)
     wanted = set(stamps)
     graphs = {}

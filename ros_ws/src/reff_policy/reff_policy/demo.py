@@ -32,8 +32,8 @@ from reff_bags.bag_reader import BagReader
 from reff_bags.run_figures import graphs_at, read_worlds, trace_figure, world_figure
 from reff_policy.stack import node_commands, start_processes, start_stack, stop
 from reff_reward import qos
+from reff_reward.conversions import read_record
 from reff_reward.scan_set_reward import ScanSetSettings
-from reff_sim.sim_node import read_record
 
 REPO_CHECKPOINT = Path('results/navigation1_2M/reff_navigation1_seed1.pt')
 
@@ -186,7 +186,7 @@ def run_demo(args: argparse.Namespace) -> int:
     written = write_report(report, series, output)
     reader = BagReader(bag)
     loader = RunLoader(reader, None)
-    rows, _ = loader.load(with_scans=False)
+    rows, scans = loader.load(with_scans=True)
     episodes = [e for e in split_episodes([rows[s] for s in sorted(rows)], True)
                 if e[-1].terminated or e[-1].truncated]
     written.append(trace_figure(output / 'traces.png', episodes))
@@ -196,7 +196,8 @@ def run_demo(args: argparse.Namespace) -> int:
     for episode in episodes:
         picks = np.linspace(0, len(episode) - 1, max(1, args.graphs)).round().astype(int)
         moments[episode[-1].episode] = [episode[k].stamp_ns for k in sorted(set(picks))]
-    graphs = graphs_at(bag, [s for stamps in moments.values() for s in stamps], settings, rows)
+    graphs = graphs_at(scans, [s for stamps in moments.values() for s in stamps], settings,
+                       rows)
     for episode in episodes:
         start = episode[0].stamp_ns
         world = worlds.get(start) or next(

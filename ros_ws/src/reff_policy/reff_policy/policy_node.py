@@ -41,11 +41,12 @@ from reff_policy.checkpoint import load_checkpoint
 from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
 from reff_reward import qos
-from reff_reward.conversions import scan_problem, scan_ranges, time_to_ns, vector3_array
+from reff_reward.conversions import (
+    read_record, scan_problem, scan_ranges, time_to_ns, vector3_array)
 from reff_reward.discovery import spin_node
 from reff_reward.scan_model import scan_to_vicinity
 from reff_sim.point_robot import PointRobotConfig
-from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT, read_record
+from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT
 
 # The action scale and magnetometer unit are the simulator's, so a policy trained in it
 # reads and drives the topics exactly as it read and drove the env.

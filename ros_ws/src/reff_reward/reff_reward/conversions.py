@@ -94,3 +94,21 @@ def array_vector3(values: np.ndarray) -> Vector3:
 def point_polar(point: Point) -> tuple[float, float]:
     """Return (distance, bearing) of a point in its frame's x-y plane."""
     return math.hypot(point.x, point.y), math.atan2(point.y, point.x)
+
+
+def read_record(message: object) -> dict[str, object]:
+    """Unpack a sim_node ``reff/step`` or ``reff/episode`` record: ints, floats and bools.
+
+    Works on a live DiagnosticArray and on one decoded from a bag alike.
+    """
+    values: dict[str, object] = {}
+    for pair in message.status[0].values:
+        text = pair.value
+        if text in ('True', 'False'):
+            values[pair.key] = text == 'True'
+        else:
+            try:
+                values[pair.key] = int(text)
+            except ValueError:
+                values[pair.key] = float(text)
+    return values

@@ -3,6 +3,7 @@
 from collections.abc import Callable
 import os
 import signal
+import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -45,24 +46,48 @@ def init_for_main(args: list[str] | None = None) -> StopRequest:
     return StopRequest()
 
 
-def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Run one node until Ctrl-C (or SIGTERM) with the Jazzy init/shutdown idiom."""
+def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
+             args: list[str] | None = None, name: str | None = None) -> tuple[int, Node | None]:
+    """Run a node executable with the Jazzy init/shutdown idiom; return (code, node).
+
+    ``run(node)`` does the work and returns the exit code. Ctrl-C and SIGTERM end it
+    cleanly; the node is destroyed (its ``destroy_node`` does any closing) and rclpy
+    shut down whatever happens. With ``name``, a ValueError (a bad parameter) is
+    printed as ``name: reason`` and gives code 2; without, it propagates.
+    """
     stop = init_for_main(args)
     node = None
+    code = 0
     try:
         node = make_node()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        # A bounded wait: Python runs the signal handler only between waits. A node
-        # that sets ``finished`` (policy_node after online training) ends the loop.
-        while not getattr(node, 'finished', False):
-            executor.spin_once(timeout_sec=0.2)
+        code = run(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
         if not stop.requested:
             raise
+    except ValueError as error:
+        if name is None:
+            raise
+        print(f'{name}: {error}', file=sys.stderr)
+        code = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    return code, node
+
+
+def _spin(node: Node) -> int:
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    # A bounded wait: Python runs the signal handler only between waits. A node that
+    # sets ``finished`` (policy_node after online training) ends the loop.
+    while not getattr(node, 'finished', False):
+        executor.spin_once(timeout_sec=0.2)
+    return 0
+
+
+def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> None:
+    """Spin one node until Ctrl-C (or SIGTERM), or until it sets ``finished``."""
+    run_node(make_node, _spin, args)

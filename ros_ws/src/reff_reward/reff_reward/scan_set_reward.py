@@ -84,11 +84,6 @@ class ScanSetReward:
         self._reward: EffectiveResistanceReward | None = None
         self._geometry: tuple | None = None
 
-    def restart(self) -> None:
-        """Forget the r_int history: the next set starts an episode."""
-        self._reward = None
-        self._geometry = None
-
     def evaluate(self, scans: list[ScanReading], start: bool,
                  goal_point: tuple[float, float] | None = None,
                  keep_graphs: bool = False) -> ScanSetResult:

@@ -303,21 +303,6 @@ def _record(name: str, stamp: object, values: dict) -> DiagnosticArray:
     return message
 
 
-def read_record(message: DiagnosticArray) -> dict[str, object]:
-    """Unpack a record written by this node: numbers as float/int, flags as bool."""
-    values: dict[str, object] = {}
-    for pair in message.status[0].values:
-        text = pair.value
-        if text in ('True', 'False'):
-            values[pair.key] = text == 'True'
-        else:
-            try:
-                values[pair.key] = int(text)
-            except ValueError:
-                values[pair.key] = float(text)
-    return values
-
-
 def main(args: list[str] | None = None) -> None:
     """Run the sim node until Ctrl-C."""
     spin_node(SimNode, args)
