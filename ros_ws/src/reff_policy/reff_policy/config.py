@@ -10,10 +10,15 @@ The other reading (2048 transitions per update) is ``--rollout-steps 103
 """
 
 import argparse
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, is_dataclass
 import typing
 
-METHODS = ('ppo', 'ppo_ent', 'reff')
+from reff_policy.baselines.baseline_config import (
+    AIMConfig, GCPOConfig, MEGAConfig, NGUConfig, SurpriseConfig)
+
+BASELINES = ('srl_std', 'srl_diff', 'ngu', 'aim', 'mega', 'gcpo')
+"""The paper's other baselines (section 5), in :mod:`reff_policy.baselines`."""
+METHODS = ('ppo', 'ppo_ent', 'reff') + BASELINES
 
 
 @dataclass(frozen=True)
@@ -25,7 +30,8 @@ class TrainConfig:
     level: int = 1
     """Difficulty level 0-2."""
     method: str = 'reff'
-    """ppo, ppo_ent (entropy bonus) or reff (PPO on r_ext + alpha * r_int)."""
+    """ppo, ppo_ent (entropy bonus), reff (PPO on r_ext + alpha * r_int), or a baseline:
+    srl_std, srl_diff, ngu, aim, mega, gcpo."""
     seed: int = 1
     """Seeds Python, NumPy, torch and every environment."""
     total_steps: int = 2_000_000
@@ -68,6 +74,16 @@ class TrainConfig:
     against Stable-Baselines3); actions are rescaled from [-1, 1]; not with reff."""
     tensorboard: bool = True
     """Also write the metrics as TensorBoard event files (``--no-tensorboard``: CSV only)."""
+    srl: SurpriseConfig = field(default_factory=SurpriseConfig)
+    """srl_std / srl_diff settings (``--srl-<name>``)."""
+    ngu: NGUConfig = field(default_factory=NGUConfig)
+    """ngu settings (``--ngu-<name>``)."""
+    aim: AIMConfig = field(default_factory=AIMConfig)
+    """aim settings (``--aim-<name>``)."""
+    mega: MEGAConfig = field(default_factory=MEGAConfig)
+    """mega's behaviour goals, also gcpo's curriculum (``--mega-<name>``)."""
+    gcpo: GCPOConfig = field(default_factory=GCPOConfig)
+    """gcpo settings (``--gcpo-<name>``)."""
     extra: dict = field(default_factory=dict)
     """Free-form notes stored with checkpoints."""
 
@@ -78,7 +94,7 @@ class TrainConfig:
                      'threads', 'checkpoint_every', 'hidden'):
             if getattr(self, name) < 1:
                 raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')
-        if self.gym_env and self.method == 'reff':
+        if self.gym_env and self.method not in ('ppo', 'ppo_ent'):
             raise ValueError('gym_env runs plain PPO: use method ppo or ppo_ent')
         if self.reward_mode not in ('sparse', 'dense'):
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
@@ -103,20 +119,49 @@ class TrainConfig:
 
 
 def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:
-    """Return an argparse parser with one --option per dataclass field."""
+    """Return an argparse parser with one --option per dataclass field.
+
+    A field that is itself a dataclass gives one ``--<field>-<name>`` option per
+    field of it (``--ngu-k``); :func:`config_from_arguments` puts them back.
+    """
     parser = argparse.ArgumentParser(description=description,
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    _add_options(parser, config_type, '')
+    return parser
+
+
+def _add_options(parser: argparse.ArgumentParser, config_type: type, prefix: str) -> None:
     hints = typing.get_type_hints(config_type)
+    defaults = config_type()
     for item in fields(config_type):
         if item.name == 'extra':
             continue
         kind = hints[item.name]
-        if kind is bool:
-            parser.add_argument(f'--{item.name.replace("_", "-")}', dest=item.name,
-                                action=argparse.BooleanOptionalAction, default=item.default)
-            continue
-        if kind == (float | None):
-            kind = float
-        parser.add_argument(f'--{item.name.replace("_", "-")}', type=kind,
-                            default=item.default, dest=item.name)
-    return parser
+        default = getattr(defaults, item.name)
+        option = f'--{(prefix + item.name).replace("_", "-").replace(".", "-")}'
+        dest = prefix + item.name
+        if is_dataclass(kind):
+            _add_options(parser, kind, f'{dest}.')
+        elif kind is bool:
+            parser.add_argument(option, dest=dest, action=argparse.BooleanOptionalAction,
+                                default=default)
+        else:
+            if kind == (float | None):
+                kind = float
+            parser.add_argument(option, type=kind, default=default, dest=dest)
+
+
+def config_from_arguments(config_type: type, arguments: dict) -> object:
+    """Build ``config_type`` from :func:`parser_for`'s parsed options (ValueError if bad)."""
+    nested: dict[str, dict] = {}
+    flat = {}
+    for key, value in arguments.items():
+        if '.' in key:
+            group, name = key.split('.', 1)
+            nested.setdefault(group, {})[name] = value
+        else:
+            flat[key] = value
+    hints = typing.get_type_hints(config_type)
+    for group, values in nested.items():
+        flat[group] = hints[group](**values)
+    return config_type(**flat)

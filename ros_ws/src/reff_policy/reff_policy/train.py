@@ -5,7 +5,9 @@ Reads top to bottom like CleanRL (rollout -> GAE -> epochs -> log), with the mat
 in :mod:`reff_policy.ppo`. Environments run in one process
 (``SyncVectorEnv``, same-step autoreset, so a time-limited episode's true final
 observation is at hand to bootstrap its value). For ``--method reff`` the
-rewards are r_ext + alpha * r_int from the batched wrapper. Metrics go to
+rewards are r_ext + alpha * r_int from the batched wrapper; for a baseline
+(:mod:`reff_policy.baselines`) its bonus is added to the rollout's rewards
+before GAE, and MEGA / GCPO pick behaviour goals at each reset. Metrics go to
 ``<output>/<run>/metrics.csv`` and to TensorBoard event files in
 ``<output>/<run>/tensorboard/`` every update (``tensorboard --logdir runs``);
 checkpoints are written atomically and a killed run resumes from the last one
@@ -13,7 +15,7 @@ checkpoints are written atomically and a killed run resumes from the last one
 """
 
 import csv
-from dataclasses import asdict, replace
+from dataclasses import asdict
 import json
 from pathlib import Path
 import random
@@ -26,8 +28,11 @@ import torch
 from torch.utils.tensorboard import SummaryWriter
 
 from reff_policy.actor_critic import ActorCritic
+from reff_policy.baselines import Baseline, make_baseline
+from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
+from reff_policy.baselines.transitions import Transitions
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
-from reff_policy.config import parser_for, TrainConfig
+from reff_policy.config import config_from_arguments, parser_for, TrainConfig
 from reff_policy.ppo import bootstrap_truncated, explained_variance, generalized_advantages
 from reff_policy.ppo_update import ppo_update
 from reff_reward.intrinsic_reward import RewardWeights
@@ -36,10 +41,11 @@ from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWra
 
 METRICS = ('update', 'global_step', 'episodes', 'episode_return', 'episode_length',
            'success_rate', 'intrinsic_per_step', 'policy_loss', 'value_loss', 'entropy',
-           'action_std', 'explained_variance', 'steps_per_second', 'seconds_per_update')
+           'action_std', 'explained_variance', 'steps_per_second', 'seconds_per_update',
+           'bonus_seconds')
 TENSORBOARD_GROUPS = dict.fromkeys(METRICS, 'charts') | dict.fromkeys(
     ('policy_loss', 'value_loss', 'entropy', 'action_std', 'explained_variance'), 'losses') | (
-    dict.fromkeys(('steps_per_second', 'seconds_per_update'), 'speed'))
+    dict.fromkeys(('steps_per_second', 'seconds_per_update', 'bonus_seconds'), 'speed'))
 """TensorBoard sections, as CleanRL groups them."""
 
 
@@ -50,14 +56,23 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def make_envs(config: TrainConfig) -> gymnasium.vector.VectorEnv:
-    """Return the training vector env (with the R_eff reward for method 'reff')."""
+def make_envs(config: TrainConfig, baseline: Baseline | None = None
+              ) -> gymnasium.vector.VectorEnv:
+    """Return the training vector env (with the R_eff reward for method 'reff').
+
+    A baseline that reads positions gets them in ``info``; one with a goal source
+    (MEGA, GCPO) sets each episode's behaviour goal at reset.
+    """
     def make() -> gymnasium.Env:
         if config.gym_env:
             env = gymnasium.wrappers.RescaleAction(gymnasium.make(config.gym_env), -1.0, 1.0)
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
                              reward_mode=config.reward_mode)
+        if baseline is not None and baseline.goals is not None:
+            env = BehaviourGoalWrapper(env, baseline.goals)
+        if baseline is not None and baseline.needs_positions:
+            env = PositionInfo(env)
         # Episode statistics of the env's own r_ext, whatever the training reward adds.
         return gymnasium.wrappers.RecordEpisodeStatistics(env)
 
@@ -78,9 +93,13 @@ class Trainer:
         self.quiet = quiet
         torch.set_num_threads(config.threads)
         seed_everything(config.seed)
-        self.envs = make_envs(config)
+        probe = gymnasium.make(config.gym_env or config.env_id)
+        observation_size = int(np.prod(probe.observation_space.shape))
+        self.action_size = int(probe.action_space.shape[0])
+        probe.close()
+        self.baseline = make_baseline(config, observation_size, self.action_size)
+        self.envs = make_envs(config, self.baseline)
         base = self.envs.unwrapped
-        self.action_size = int(self.envs.single_action_space.shape[0])
         if config.gym_env:
             size = int(np.prod(self.envs.single_observation_space.shape))
             self.layout = ObservationLayout(config.gym_env, (), 0, sensor_size=size)
@@ -97,6 +116,7 @@ class Trainer:
         self.update = 0
         self.global_step = 0
         self.episodes = 0
+        self.pretraining: dict[str, float] = {}
 
     # ------------------------------------------------------------ checkpoints
     def save(self, name: str = 'checkpoint.pt') -> Path:
@@ -134,8 +154,22 @@ class Trainer:
         values = torch.zeros((horizon, envs_count))
         ends = torch.zeros((horizon, envs_count), dtype=torch.bool)
         intrinsic = np.zeros((horizon, envs_count))
-        observation, _ = self.envs.reset(seed=config.seed + 1000 * self.update)
+        baseline = self.baseline
+        if baseline is not None and self.update == 0 and baseline.pretrain is not None:
+            # GCPO: behavioural cloning on scripted demonstrations before any PPO.
+            self.pretraining = baseline.pretrain(self.model)
+            if not self.quiet:
+                print(f'[{config.run_name}] pretraining: {self.pretraining}', flush=True)
+        next_observations = torch.zeros((horizon, envs_count, size))
+        extrinsic = torch.zeros((horizon, envs_count))
+        tracked = baseline is not None and baseline.needs_positions
+        positions = np.zeros((horizon, envs_count, 2))
+        next_positions = np.zeros((horizon, envs_count, 2))
+        goals = np.zeros((horizon, envs_count, 2))
+        observation, reset_info = self.envs.reset(seed=config.seed + 1000 * self.update)
         observation = torch.as_tensor(observation)
+        if tracked:
+            position, goal = reset_info['position'].copy(), reset_info['goal_position'].copy()
         metrics: dict[str, float] = {}
         csv_path = self.folder / 'metrics.csv'
         new_file = not csv_path.exists() or self.update == 0
@@ -160,6 +194,20 @@ class Trainer:
                     step = self.envs.step(action.clamp(-1.0, 1.0).numpy())
                     next_observation, reward, terminated, truncated, info = step
                     reward = torch.as_tensor(reward, dtype=torch.float32)
+                    extrinsic[t] = reward
+                    ended = terminated | truncated
+                    next_observations[t] = torch.as_tensor(next_observation)
+                    if ended.any():
+                        for k in np.flatnonzero(ended):
+                            next_observations[t, k] = torch.as_tensor(info['final_obs'][k])
+                    if tracked:
+                        positions[t], goals[t] = position, goal
+                        next_positions[t] = info['position']
+                        if ended.any():
+                            final = info['final_info']
+                            next_positions[t, ended] = final['position'][ended]
+                        position = info['position'].copy()
+                        goal = info['goal_position'].copy()
                     if truncated.any():
                         final = torch.as_tensor(np.stack([
                             info['final_obs'][k] if truncated[k] else next_observation[k]
@@ -176,6 +224,19 @@ class Trainer:
                                 finished_lengths, finished_success)
                     observation = torch.as_tensor(next_observation)
                 self.global_step += horizon * envs_count
+                bonus_seconds = 0.0
+                if baseline is not None:
+                    started = time.perf_counter()
+                    batch = Transitions(observations, actions, next_observations, ends,
+                                        extrinsic, positions if tracked else None,
+                                        next_positions if tracked else None,
+                                        goals if tracked else None)
+                    bonus_losses = baseline.step(batch)
+                    if baseline.bonus is not None:
+                        intrinsic[:] = bonus_losses.pop('r_int')
+                        rewards += baseline.bonus.weight * torch.as_tensor(
+                            intrinsic, dtype=torch.float32)
+                    bonus_seconds = time.perf_counter() - started
                 with torch.no_grad():
                     _, next_value = self.model(observation)
                 advantages, returns = generalized_advantages(
@@ -198,6 +259,7 @@ class Trainer:
                                                              returns.reshape(-1)),
                     'steps_per_second': horizon * envs_count / elapsed,
                     'seconds_per_update': elapsed,
+                    'bonus_seconds': bonus_seconds,
                 }
                 writer.writerow(metrics)
                 stream.flush()
@@ -250,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     arguments = vars(parser.parse_args(argv))
     resume = arguments.pop('resume')
     try:
-        config = replace(TrainConfig(), **arguments)
+        config = config_from_arguments(TrainConfig, arguments)
     except ValueError as error:
         print(f'reff_train: {error}', file=sys.stderr)
         return 2

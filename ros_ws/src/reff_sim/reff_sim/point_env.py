@@ -32,6 +32,15 @@ Success (touching the goal button, or the robot's centre within 0.3 m of the
 goal) terminates the episode; the 1000-step limit is a truncation added by the
 registered ``TimeLimit``. ``info`` carries ``cost``, ``cost_<category>``,
 ``dense_reward``, ``success``, ``goal_visible`` and ``goal_distance``.
+
+Behaviour goals (for the goal-conditioned baselines, MEGA and GCPO):
+``set_behaviour_goal(xy, reach_radius, max_steps, terminate)`` makes the goal
+LiDAR show a point instead of the task goal until the robot's centre is within
+``reach_radius`` of it or ``max_steps`` have passed. Meanwhile the progress
+reward and the goal bonus refer to that point (``info['behaviour_goal_reached']``
+says when it was reached); afterwards the task goal is back, or the episode
+ends if ``terminate``. Neither reaching a behaviour goal nor touching the task
+goal while one is pursued is ``success``.
 """
 
 import math
@@ -110,6 +119,8 @@ class PointTaskEnv(gymnasium.Env):
         self._time = 0.0
         self._goal_distance = 0.0
         self._layout_ready = False
+        self._behaviour_goal: np.ndarray | None = None
+        self._behaviour = (0.3, 0, False)
 
     # ----------------------------------------------------------------- building
     def _build_world(self) -> None:
@@ -164,6 +175,7 @@ class PointTaskEnv(gymnasium.Env):
             self.world.set_pose(self._goal_body, goal[0], goal[1], 0.1, 0.0)
         self._time = 0.0
         self._steps = 0
+        self._behaviour_goal = None
         self._move_obstacles(0.0)
         self._layout_ready = True
         self._read_objects()
@@ -192,11 +204,21 @@ class PointTaskEnv(gymnasium.Env):
         self._read_objects()
         touching = self.world.touching(self.robot.body)
 
-        success = self._reached_goal(touching)
         distance = self._distance_to_goal()
         progress = self._goal_distance - distance
         self._goal_distance = distance
-        bonus = self.goal_bonus if success else 0.0
+        behaviour_reached = False
+        if self._behaviour_goal is None:
+            success = self._reached_goal(touching)
+            reached = success
+        else:
+            success = False
+            reach_radius, max_steps, terminate_on_reach = self._behaviour
+            behaviour_reached = reached = distance <= reach_radius
+            if reached or self._steps + 1 >= max_steps:
+                self._behaviour_goal = None
+                self._goal_distance = self._distance_to_goal()
+        bonus = self.goal_bonus if reached else 0.0
         dense = min(10.0, max(-10.0, progress + bonus))
         if self.reward_mode == 'dense':
             reward = dense
@@ -209,7 +231,9 @@ class PointTaskEnv(gymnasium.Env):
         self._steps += 1
         observation = self._observe()
         info = self._info(dense, costs, success)
-        return observation, float(reward), success, False, info
+        info['behaviour_goal_reached'] = behaviour_reached
+        terminated = success or (behaviour_reached and self._behaviour[2])
+        return observation, float(reward), terminated, False, info
 
     def render(self) -> np.ndarray | None:
         """Return a top-down RGB image of the arena, or None without render_mode."""
@@ -265,8 +289,42 @@ class PointTaskEnv(gymnasium.Env):
         if self.spec_task.goal_kind == 'button':
             positions[-1] = positions[0]
 
+    def set_behaviour_goal(self, position: np.ndarray | None, reach_radius: float = 0.3,
+                           max_steps: int = MAX_EPISODE_STEPS, terminate: bool = False
+                           ) -> np.ndarray:
+        """Pursue ``position`` (x, y) instead of the task goal from now on (None: stop).
+
+        It lasts until the robot's centre is within ``reach_radius`` of it or the
+        episode has run ``max_steps`` steps; then the task goal is back, or the
+        episode ends if ``terminate``. ``reset`` clears it. Touching the task goal
+        meanwhile is not success. Returns the observation that shows it.
+        """
+        if not self._layout_ready:
+            raise RuntimeError('call reset() before set_behaviour_goal()')
+        if position is None:
+            self._behaviour_goal = None
+        else:
+            position = np.asarray(position, dtype=np.float64)
+            if position.shape != (2,) or not np.isfinite(position).all():
+                raise ValueError(f'a behaviour goal is a finite (x, y), got {position!r}')
+            if self.lidar_type != 'pseudo':
+                raise ValueError('behaviour goals need the pseudo LiDAR (the natural LiDAR '
+                                 'only sees bodies)')
+            if not (reach_radius > 0 and max_steps >= 1):
+                raise ValueError(f'reach_radius must be > 0 and max_steps >= 1, got '
+                                 f'{reach_radius} and {max_steps}')
+            self._behaviour_goal = position
+            self._behaviour = (float(reach_radius), int(max_steps), bool(terminate))
+        self._goal_distance = self._distance_to_goal()
+        return self._observe()
+
+    @property
+    def behaviour_goal(self) -> np.ndarray | None:
+        """Return the behaviour goal being pursued, or None."""
+        return None if self._behaviour_goal is None else self._behaviour_goal.copy()
+
     def _distance_to_goal(self) -> float:
-        goal = self._positions[-1]
+        goal = self._positions[-1] if self._behaviour_goal is None else self._behaviour_goal
         return math.hypot(self.robot.x - goal[0], self.robot.y - goal[1])
 
     def _reached_goal(self, touching: set[int]) -> bool:
@@ -298,8 +356,12 @@ class PointTaskEnv(gymnasium.Env):
 
     def _observe(self) -> np.ndarray:
         robot = self.robot
+        positions = self._positions
+        if self._behaviour_goal is not None:
+            positions = positions.copy()
+            positions[-1] = self._behaviour_goal
         if self.lidar_type == 'pseudo':
-            pseudo_lidar(robot.x, robot.y, robot.yaw, self._positions, self._lidar_category,
+            pseudo_lidar(robot.x, robot.y, robot.yaw, positions, self._lidar_category,
                          self.num_bins, self.max_dist, True, self._lidar)
         else:
             natural_lidar(self.world, robot.x, robot.y, robot.config.height, robot.yaw,

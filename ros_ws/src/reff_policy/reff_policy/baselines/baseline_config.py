@@ -1,0 +1,143 @@
+"""
+Typed settings of the six baselines (style rule 10), one frozen dataclass each.
+
+Values are the source papers' where they give one for a setting that carries
+over; the rest are ours, marked "ours", chosen for this simulator's scale
+(1000-step episodes of 0.02 s, a 3 m arena, the sparse r_ext of up to 10).
+"""
+
+from dataclasses import dataclass
+
+
+def _check_positive(config: object, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if not value > 0:
+            raise ValueError(f'{type(config).__name__}.{name} must be positive, got {value}')
+
+
+@dataclass(frozen=True)
+class SurpriseConfig:
+    """SRL-Std and SRL-Diff (Achiam & Sastry 2017)."""
+
+    eta0: float = 0.001
+    """Bonus weight eta_0; the paper's weight is eta = eta_0 / max(1, |mean r_ext|) of the
+    batch. eta_0 is ours: the surprisal of a 140-value observation is in the hundreds at
+    first, so 0.001 keeps the bonus per step below the sparse r_ext's scale."""
+    bonus_clip: float = 1.0
+    """The weighted bonus is clipped to +-bonus_clip per step (ours; see surprise.py)."""
+    hidden: int = 64
+    """Width of the Gaussian MLP dynamics model's two hidden layers (ours)."""
+    learning_rate: float = 1e-3
+    epochs: int = 2
+    """Passes of the dynamics model over each rollout (the paper fits it per batch)."""
+    minibatch_size: int = 1024
+    z: int = 10
+    """srl_diff: the older model is the one of z iterations before (the paper's k)."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, 'eta0', 'bonus_clip', 'hidden', 'learning_rate', 'epochs',
+                        'minibatch_size', 'z')
+
+
+@dataclass(frozen=True)
+class NGUConfig:
+    """NGU's intrinsic reward (Badia et al. 2020; their Table 5 values)."""
+
+    weight: float = 0.3
+    """beta, the weight of r_int in the training reward (NGU's largest)."""
+    k: int = 10
+    """Nearest neighbours in the episodic memory."""
+    kernel_epsilon: float = 1e-3
+    """epsilon of the inverse kernel K = eps / (d^2 / d_m^2 + eps)."""
+    pseudo_count: float = 1e-3
+    """c, added under the square root."""
+    cluster_distance: float = 0.008
+    """xi, subtracted from the normalised squared distance."""
+    max_similarity: float = 8.0
+    """s_max: above it the episodic reward is 0."""
+    max_modulation: float = 5.0
+    """L, the cap of the life-long (RND) multiplier."""
+    embedding_size: int = 32
+    hidden: int = 128
+    learning_rate: float = 5e-4
+    epochs: int = 1
+    minibatch_size: int = 1024
+
+    def __post_init__(self) -> None:
+        _check_positive(self, 'weight', 'k', 'kernel_epsilon', 'pseudo_count',
+                        'max_similarity', 'max_modulation', 'embedding_size', 'hidden',
+                        'learning_rate', 'epochs', 'minibatch_size')
+        if self.max_modulation < 1:
+            raise ValueError(f'NGUConfig.max_modulation must be >= 1, got {self.max_modulation}')
+
+
+@dataclass(frozen=True)
+class AIMConfig:
+    """AIM (Durugkar et al. 2021): a Wasserstein-1 potential over (position, goal)."""
+
+    weight: float = 1.0
+    """Weight of r_int = f(s', g) - f(s, g) in the training reward (ours)."""
+    hidden: int = 64
+    learning_rate: float = 1e-3
+    """The critic's Adam step (ours: large enough for the potential to form within the
+    50 iterations of a 2M-step run)."""
+    penalty: float = 10.0
+    """lambda of the Lipschitz penalty (AIM's)."""
+    updates: int = 50
+    """Critic steps per training iteration (ours)."""
+    minibatch_size: int = 1024
+
+    def __post_init__(self) -> None:
+        _check_positive(self, 'weight', 'hidden', 'learning_rate', 'penalty', 'updates',
+                        'minibatch_size')
+
+
+@dataclass(frozen=True)
+class MEGAConfig:
+    """MEGA's behaviour goals (Pitis et al. 2020), on PPO; GCPO's curriculum uses it too."""
+
+    candidates: int = 100
+    """Achieved goals drawn per choice; the least dense one is chosen (MEGA's 100)."""
+    bandwidth: float = 0.1
+    """Gaussian kernel bandwidth on standardised positions (MEGA's 0.1)."""
+    buffer_size: int = 20000
+    """Achieved positions kept for the density (most recent; ours)."""
+    keep_every: int = 10
+    """Keep every this-many-th position of a rollout in the buffer (ours)."""
+    warmup: int = 1000
+    """Positions needed before any behaviour goal is chosen (ours)."""
+    reach_radius: float = 0.3
+    """A behaviour goal is reached with the robot's centre this close (the fading zone's)."""
+    behaviour_steps: int = 250
+    """mega: steps spent on a behaviour goal before the task goal is back (ours)."""
+    probability: float = 1.0
+    """mega: share of training episodes that start with a behaviour goal."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, 'candidates', 'bandwidth', 'buffer_size', 'keep_every',
+                        'reach_radius', 'behaviour_steps')
+        if not 0.0 <= self.probability <= 1.0:
+            raise ValueError(f'MEGAConfig.probability must be in [0, 1], got {self.probability}')
+        if self.warmup < 0:
+            raise ValueError(f'MEGAConfig.warmup must be >= 0, got {self.warmup}')
+
+
+@dataclass(frozen=True)
+class GCPOConfig:
+    """GCPO (Xudong et al. 2024): behavioural cloning, then a self-curriculum of goals."""
+
+    demo_episodes: int = 100
+    """Scripted-planner demonstrations (successful episodes kept)."""
+    bc_epochs: int = 30
+    bc_learning_rate: float = 1e-3
+    bc_minibatch_size: int = 256
+    curriculum_probability: float = 0.5
+    """Share of training episodes whose goal is a curriculum goal (the rest: the task's)."""
+
+    def __post_init__(self) -> None:
+        _check_positive(self, 'demo_episodes', 'bc_epochs', 'bc_learning_rate',
+                        'bc_minibatch_size')
+        if not 0.0 <= self.curriculum_probability <= 1.0:
+            raise ValueError('GCPOConfig.curriculum_probability must be in [0, 1], got '
+                             f'{self.curriculum_probability}')

@@ -1,0 +1,80 @@
+"""
+A scripted planner for the Point tasks: demonstrations for GCPO's behavioural cloning.
+
+It cheats on purpose: it reads the simulator's true positions (the robot, the
+goal or behaviour goal, every object), which no policy sees. The desired heading
+is the unit vector to the goal plus a repulsion from each costly object closer
+than ``influence`` (hazards and risk areas, gremlins / robots, the other buttons
+or machines), falling off as 1 / distance^2; the robot steers toward it in
+proportion to the heading error and drives forward by its cosine (never
+backward), slower near the goal.
+"""
+
+import math
+
+import numpy as np
+
+from reff_sim.point_env import PointTaskEnv
+
+INFLUENCE = 0.5
+"""Objects farther than this (m) do not push."""
+REPULSION = 0.08
+"""Repulsion gain (m^2)."""
+STEER_GAIN = 2.0
+"""Steering per radian of heading error."""
+
+
+def planner_action(env: PointTaskEnv) -> np.ndarray:
+    """Return the planner's (throttle, steering) for the env's current state."""
+    robot = env.robot
+    position = np.array([robot.x, robot.y])
+    behaviour = env.behaviour_goal
+    goal = env.goal_position if behaviour is None else behaviour
+    to_goal = goal - position
+    distance = float(np.linalg.norm(to_goal))
+    heading = to_goal / max(distance, 1e-6)
+    for objects, positions in env.object_positions():
+        if objects.cost == 'none':
+            continue
+        if env.spec_task.goal_kind == 'button' and objects is env.spec_task.objects[0]:
+            positions = positions[1:]  # the goal button itself attracts, not repels
+        for offset in position - positions:
+            gap = float(np.linalg.norm(offset))
+            if 1e-6 < gap < INFLUENCE:
+                heading = heading + REPULSION * offset / gap ** 3
+    error = math.atan2(heading[1], heading[0]) - robot.yaw
+    error = (error + math.pi) % (2 * math.pi) - math.pi
+    steering = max(-1.0, min(1.0, STEER_GAIN * error))
+    throttle = max(0.0, math.cos(error)) * min(1.0, 0.4 + distance)
+    return np.array([throttle, steering], dtype=np.float32)
+
+
+def collect_demonstrations(env: PointTaskEnv, episodes: int, seed: int,
+                           max_steps: int = 1000) -> dict[str, np.ndarray]:
+    """Run the planner for ``episodes`` episodes; keep the steps of the successful ones.
+
+    Returns ``observations`` (n, obs), ``actions`` (n, 2) and ``attempted`` /
+    ``succeeded`` episode counts.
+    """
+    if episodes < 1:
+        raise ValueError(f'episodes must be at least 1, got {episodes}')
+    kept_observations, kept_actions = [], []
+    succeeded = 0
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=seed + episode)
+        observations, actions = [], []
+        for _ in range(max_steps):
+            action = planner_action(env)
+            observations.append(observation)
+            actions.append(action)
+            observation, _, terminated, _, info = env.step(action)
+            if terminated:
+                break
+        if info.get('success', False):
+            succeeded += 1
+            kept_observations += observations
+            kept_actions += actions
+    size = env.observation_space.shape[0]
+    return {'observations': np.array(kept_observations, dtype=np.float32).reshape(-1, size),
+            'actions': np.array(kept_actions, dtype=np.float32).reshape(-1, 2),
+            'attempted': np.array(episodes), 'succeeded': np.array(succeeded)}
