@@ -111,6 +111,30 @@ def per_seed_table(results: dict[str, dict]) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def runtime_table(task: str, methods: list[str], seeds: list[int], runs: Path) -> str:
+    """Return each method's wall seconds per training iteration, from its runs' metrics.
+
+    The median over iterations (the first left out) and seeds; the module column
+    is the part spent in the method's own reward and networks (``bonus_seconds``).
+    Runs trained at different times on a shared machine compare only roughly;
+    ``bench/bench_baselines.py`` measures them side by side.
+    """
+    lines = ['| method | s per iteration | in its module | / ppo |', '|---|---|---|---|']
+    medians = {}
+    for method in methods:
+        seconds, module = [], []
+        for seed in seeds:
+            with open(run_folder(runs, task, method, seed) / 'metrics.csv') as stream:
+                rows = list(csv.DictReader(stream))[1:]
+            seconds.append(np.median([float(r['seconds_per_update']) for r in rows]))
+            module.append(np.median([float(r.get('bonus_seconds') or 0.0) for r in rows]))
+        medians[method] = (float(np.median(seconds)), float(np.median(module)))
+    for method, (seconds, module) in medians.items():
+        ratio = f'{seconds / medians["ppo"][0]:.2f}x' if 'ppo' in medians else '-'
+        lines.append(f'| {method} | {seconds:.1f} | {module:.2f} | {ratio} |')
+    return '\n'.join(lines) + '\n'
+
+
 def main(argv: list[str] | None = None) -> int:
     """Train, evaluate and report the grid."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
@@ -156,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         folder.mkdir(exist_ok=True)
         curves = learning_curves(task, args.methods, args.seeds, args.runs, args.output)
         report += [f'## {task}\n', markdown_table(results), '', per_seed_table(results),
+                   '', 'Runtime per training iteration (from the runs):', '',
+                   runtime_table(task, args.methods, args.seeds, args.runs),
                    f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')

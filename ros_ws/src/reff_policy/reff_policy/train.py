@@ -157,7 +157,9 @@ class Trainer:
         baseline = self.baseline
         if baseline is not None and self.update == 0 and baseline.pretrain is not None:
             # GCPO: behavioural cloning on scripted demonstrations before any PPO.
+            started = time.perf_counter()
             self.pretraining = baseline.pretrain(self.model)
+            self.pretraining['seconds'] = time.perf_counter() - started
             if not self.quiet:
                 print(f'[{config.run_name}] pretraining: {self.pretraining}', flush=True)
         next_observations = torch.zeros((horizon, envs_count, size))
