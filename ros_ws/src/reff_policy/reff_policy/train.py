@@ -42,7 +42,7 @@ from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWra
 METRICS = ('update', 'global_step', 'episodes', 'episode_return', 'episode_length',
            'success_rate', 'intrinsic_per_step', 'policy_loss', 'value_loss', 'entropy',
            'action_std', 'explained_variance', 'steps_per_second', 'seconds_per_update',
-           'bonus_seconds')
+           'bonus_seconds', 'behaviour_goals', 'behaviour_goals_reached')
 TENSORBOARD_GROUPS = dict.fromkeys(METRICS, 'charts') | dict.fromkeys(
     ('policy_loss', 'value_loss', 'entropy', 'action_std', 'explained_variance'), 'losses') | (
     dict.fromkeys(('steps_per_second', 'seconds_per_update', 'bonus_seconds'), 'speed'))
@@ -187,6 +187,8 @@ class Trainer:
             while self.global_step < config.total_steps:
                 begin = time.perf_counter()
                 finished_returns, finished_lengths, finished_success = [], [], []
+                chosen_before = baseline.goals.chosen if baseline and baseline.goals else 0
+                behaviour_reached = 0
                 for t in range(horizon):
                     with torch.no_grad():
                         distribution, value = self.model(observation)
@@ -222,6 +224,13 @@ class Trainer:
                     ends[t] = torch.as_tensor(terminated | truncated)
                     if 'r_int' in info:
                         intrinsic[t] = info['r_int']
+                    # An ended env's info is its reset's; its last step is in final_info.
+                    if 'behaviour_goal_reached' in info:
+                        behaviour_reached += int(np.count_nonzero(
+                            info['behaviour_goal_reached'] & ~ended))
+                    if ended.any() and 'behaviour_goal_reached' in info.get('final_info', {}):
+                        behaviour_reached += int(np.count_nonzero(
+                            info['final_info']['behaviour_goal_reached'] & ended))
                     self._track(info, terminated | truncated, finished_returns,
                                 finished_lengths, finished_success)
                     observation = torch.as_tensor(next_observation)
@@ -262,6 +271,9 @@ class Trainer:
                     'steps_per_second': horizon * envs_count / elapsed,
                     'seconds_per_update': elapsed,
                     'bonus_seconds': bonus_seconds,
+                    'behaviour_goals': (baseline.goals.chosen - chosen_before
+                                        if baseline and baseline.goals else 0),
+                    'behaviour_goals_reached': behaviour_reached,
                 }
                 writer.writerow(metrics)
                 stream.flush()
