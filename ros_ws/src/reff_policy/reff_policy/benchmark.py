@@ -63,6 +63,21 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
                     raise RuntimeError(f'a training run failed: {process.args}')
 
 
+def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
+    """Return ``reff_evaluate``'s records of the run's final.pt, cached beside it.
+
+    The cache (``evaluation_<episodes>.json``) counts only while it is newer than
+    the checkpoint, so a retrained run is evaluated afresh.
+    """
+    checkpoint = folder / 'final.pt'
+    cache = folder / f'evaluation_{episodes}.json'
+    if cache.is_file() and cache.stat().st_mtime >= checkpoint.stat().st_mtime:
+        return json.loads(cache.read_text())
+    records = evaluate_checkpoint(checkpoint, episodes)
+    cache.write_text(json.dumps(records))
+    return records
+
+
 def learning_curves(task: str, methods: list[str], seeds: list[int], runs: Path,
                     output: Path) -> Path:
     """Plot training success and return against steps (mean, min-max band over seeds)."""
@@ -165,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             per_seed = {}
             for seed in args.seeds:
                 folder = run_folder(args.runs, task, method, seed)
-                records = evaluate_checkpoint(folder / 'final.pt', args.episodes)
+                records = evaluation_of(folder, args.episodes)
                 per_seed[seed] = {'success_rate': 100.0 * float(np.mean(records['success'])),
                                   'timesteps_median': float(np.median(records['timesteps']))}
                 for key, values in records.items():

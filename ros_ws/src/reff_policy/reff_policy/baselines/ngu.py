@@ -13,10 +13,14 @@ r_int = r_episodic * min(max(alpha, 1), L):
 * alpha: the life-long novelty, 1 + (err - mean err) / std err of a random
   network distillation (RND) predictor on s_{t+1}.
 
-r_int is then divided by its running standard deviation and clamped to [-1, 1],
-as the intrinsic-reward library RLLTE does for NGU ("rms"): unnormalised, the
-episodic term is about 1 / sqrt(k * eps) ~ 10 for states at the typical neighbour
-distance, which would swamp the sparse r_ext even at beta = 0.3.
+r_int is then standardised by its running mean and standard deviation and
+clamped to [-1, 1] (ours). Unnormalised, the episodic term is about
+1 / sqrt(k * eps) ~ 10 for states at the typical neighbour distance, which swamps
+the sparse r_ext even at beta = 0.3; divided by its std alone (RLLTE's "rms") it
+sat at the clamp (a mean of 0.997-0.999 per step in updates 35-38 of a navigation1
+run): a constant reward for staying alive, which taught the robot to avoid the
+goal that ends the episode (0% training success at 1.5M steps). Centred, the novelty ranking is kept and the survival
+bias goes.
 
 On-policy, per rollout: the episodic memory of step t of env n is every state of
 that env's episode up to s_t, including the part of the episode that began in an
@@ -155,7 +159,7 @@ class NGUBonus(ExplorationBonus):
         self.carry = carries
         reward = episodic * alpha
         self.rewards.update(reward.reshape(-1))
-        reward = (reward / torch.sqrt(self.rewards.var + 1e-8)).clamp(-1.0, 1.0)
+        reward = self.rewards.normalize(reward).clamp(-1.0, 1.0)
         return reward.numpy().astype(np.float64)
 
     def update(self, batch: Transitions) -> dict[str, float]:
