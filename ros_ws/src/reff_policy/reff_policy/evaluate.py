@@ -42,7 +42,12 @@ EVALUATION_SEED = 1_000_000
 
 def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
                         max_steps: int = 1000) -> dict[str, list]:
-    """Run ``episodes`` deterministic episodes; return per-episode and per-step records."""
+    """Run ``episodes`` deterministic episodes; return per-episode and per-step records.
+
+    Uses one torch thread (the small policy gains nothing from more, and on a
+    busy 2-core machine two threads made each forward pass ~50x slower).
+    """
+    torch.set_num_threads(1)
     model, layout, _ = load_checkpoint(path)
     task, level = layout.task[:-1], int(layout.task[-1])
     envs = [gymnasium.make(f'reff/{task.capitalize()}{level}-v0', max_episode_steps=max_steps)
