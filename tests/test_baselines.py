@@ -231,20 +231,24 @@ def test_achieved_goal_buffer_keeps_the_most_recent():
 def test_density_source_waits_for_its_warmup_then_picks_the_frontier():
     source = DensityGoalSource(MEGAConfig(warmup=100, keep_every=1, candidates=300), 0,
                                max_steps=250, terminate=False, probability=1.0)
-    assert source.choose() is None
+    assert source.choose(np.zeros(2)) is None
     crowd = np.random.default_rng(1).normal(0.0, 0.005, (200, 1, 2))
     crowd[-3:, 0] = [1.0, 1.0]  # a few visits far out
     source.observe(transitions(np.zeros((200, 1, 1)), np.zeros((200, 1, 2)),
                                np.zeros((200, 1, 1)), positions=crowd, next_positions=crowd,
                                goals=crowd))
-    goal = source.choose()
+    goal = source.choose(np.zeros(2))
     np.testing.assert_allclose(goal.position, [1.0, 1.0])
     assert goal.max_steps == 250 and not goal.terminate
+    # From (-1.2, -1.2) the frontier point is 3.1 m away, the crowd 1.7 m: only it is near.
+    far = source.choose(np.array([-1.2, -1.2]))
+    assert far is not None and np.linalg.norm(far.position) < 0.1
+    assert source.choose(np.array([10.0, 10.0])) is None
     never = DensityGoalSource(MEGAConfig(warmup=0), 0, 10, False, probability=0.0)
     never.observe(transitions(np.zeros((200, 1, 1)), np.zeros((200, 1, 2)),
                               np.zeros((200, 1, 1)), positions=crowd, next_positions=crowd,
                               goals=crowd))
-    assert never.choose() is None
+    assert never.choose(np.zeros(2)) is None
 
 
 def test_behaviour_goal_in_the_env():

@@ -107,6 +107,9 @@ class MEGAConfig:
     """Keep every this-many-th position of a rollout in the buffer (ours)."""
     warmup: int = 1000
     """Positions needed before any behaviour goal is chosen (ours)."""
+    max_goal_distance: float = 2.0
+    """Candidates farther than this (m) from the robot at the reset are dropped: our stand-in
+    for MEGA's Q cut-off of unreachable goals (ours)."""
     reach_radius: float = 0.3
     """A behaviour goal is reached with the robot's centre this close (the fading zone's)."""
     behaviour_steps: int = 250
@@ -116,7 +119,7 @@ class MEGAConfig:
 
     def __post_init__(self) -> None:
         _check_positive(self, 'candidates', 'bandwidth', 'buffer_size', 'keep_every',
-                        'reach_radius', 'behaviour_steps')
+                        'max_goal_distance', 'reach_radius', 'behaviour_steps')
         if not 0.0 <= self.probability <= 1.0:
             raise ValueError(f'MEGAConfig.probability must be in [0, 1], got {self.probability}')
         if self.warmup < 0:

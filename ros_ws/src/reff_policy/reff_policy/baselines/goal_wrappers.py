@@ -34,17 +34,18 @@ class PositionInfo(gymnasium.Wrapper):
 
 
 class BehaviourGoalWrapper(gymnasium.Wrapper):
-    """At each reset, set the behaviour goal that ``source.choose()`` returns (if any)."""
+    """At each reset, set the behaviour goal that ``source.choose(robot_xy)`` returns."""
 
     def __init__(self, env: gymnasium.Env, source: object) -> None:
-        """Wrap ``env``; ``source.choose()`` gives a BehaviourGoal or None."""
+        """Wrap ``env``; ``source.choose(robot_xy)`` gives a BehaviourGoal or None."""
         super().__init__(env)
         self.source = source
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset, then maybe replace the task goal for a while (the observation shows it)."""
         observation, info = self.env.reset(**kwargs)
-        goal = self.source.choose()
+        robot = self.env.unwrapped.robot
+        goal = self.source.choose(np.array([robot.x, robot.y]))
         info['behaviour_goal'] = goal is not None
         if goal is not None:
             observation = self.env.unwrapped.set_behaviour_goal(

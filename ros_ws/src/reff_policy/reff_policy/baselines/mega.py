@@ -7,9 +7,13 @@ episode draws ``candidates`` achieved goals and pursues the least dense one, so
 the frontier of what the agent can reach keeps growing. Off-policy MEGA then
 relabels with hindsight; on PPO we cannot, so the episode pursues the behaviour
 goal (the goal LiDAR shows it, reaching it earns the goal reward) for at most
-``behaviour_steps`` steps and then the task goal for the rest. MEGA's cut-off of
-candidates by a goal-conditioned Q value has no counterpart here: every
-candidate was reached before, so none is impossible.
+``behaviour_steps`` steps and then the task goal for the rest. MEGA also drops
+candidates whose goal-conditioned Q value says they cannot be reached; we have
+no goal-conditioned Q, so we keep only candidates within ``max_goal_distance``
+of the robot at the reset instead (inside the goal LiDAR's 3 m). Without it the
+least dense goals were the robot's rare excursions far outside the arena: in a
+navigation1 run not one of about 41 behaviour goals per update was reached in
+28 updates.
 
 GCPO's self-curriculum (:mod:`.gcpo`) uses the same source with whole-episode
 goals.
@@ -113,11 +117,19 @@ class DensityGoalSource:
         if len(self.buffer) >= max(self.config.warmup, 1):
             self.reference = self.buffer.sample(min(REFERENCE_SIZE, len(self.buffer)), self.rng)
 
-    def choose(self) -> BehaviourGoal | None:
-        """Return this episode's behaviour goal, or None (warming up, or not this time)."""
+    def choose(self, position: np.ndarray) -> BehaviourGoal | None:
+        """Return the behaviour goal of an episode starting at ``position`` (x, y), or None.
+
+        None while warming up, on the episodes left to the task goal, or when no
+        candidate is within ``max_goal_distance``.
+        """
         if self.reference is None or self.rng.random() >= self.probability:
             return None
         candidates = self.buffer.sample(self.config.candidates, self.rng)
+        near = np.linalg.norm(candidates - np.asarray(position, float), axis=1)
+        candidates = candidates[near <= self.config.max_goal_distance]
+        if len(candidates) == 0:
+            return None
         goal = candidates[least_dense(candidates, self.reference, self.config.bandwidth)]
         self.chosen += 1
         return BehaviourGoal(goal.copy(), self.config.reach_radius, self.max_steps,
