@@ -183,6 +183,14 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
                  '256', '--episodes', '1', '--train-args', small,
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'again')]) == 0
     assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
+    assert 'Runtime per training iteration' in report and '| ppo | ' in report
+    # --no-train reports what has finished and names what is missing, training nothing.
+    assert main(['--tasks', 'fading0', '--methods', 'ppo', 'reff', '--seeds', '1', '2',
+                 '--total-steps', '256', '--episodes', '1', '--no-train',
+                 '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'partial')]) == 0
+    partial = (tmp_path / 'partial' / 'report.md').read_text()
+    assert 'fading0 ppo seed 2, fading0 reff seed 2' in partial
+    assert not (tmp_path / 'runs' / 'fading0__ppo__2').exists()
 
 
 def test_any_gymnasium_box_env_trains_for_the_peer_check(tmp_path):

@@ -78,7 +78,7 @@ def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
     return records
 
 
-def learning_curves(task: str, methods: list[str], seeds: list[int], runs: Path,
+def learning_curves(task: str, methods: list[str], seeds: dict[str, list[int]], runs: Path,
                     output: Path) -> Path:
     """Plot training success and return against steps (mean, min-max band over seeds)."""
     import matplotlib
@@ -88,7 +88,7 @@ def learning_curves(task: str, methods: list[str], seeds: list[int], runs: Path,
     figure, axes = plt.subplots(1, 2, figsize=(8, 3))
     for method in methods:
         curves = []
-        for seed in seeds:
+        for seed in seeds[method]:
             with open(run_folder(runs, task, method, seed) / 'metrics.csv') as stream:
                 rows = list(csv.DictReader(stream))
             curves.append([(int(r['global_step']), float(r['success_rate']),
@@ -126,7 +126,8 @@ def per_seed_table(results: dict[str, dict]) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def runtime_table(task: str, methods: list[str], seeds: list[int], runs: Path) -> str:
+def runtime_table(task: str, methods: list[str], seeds: dict[str, list[int]],
+                  runs: Path) -> str:
     """Return each method's wall seconds per training iteration, from its runs' metrics.
 
     The median over iterations (the first left out) and seeds; the module column
@@ -138,7 +139,7 @@ def runtime_table(task: str, methods: list[str], seeds: list[int], runs: Path) -
     medians = {}
     for method in methods:
         seconds, module = [], []
-        for seed in seeds:
+        for seed in seeds[method]:
             with open(run_folder(runs, task, method, seed) / 'metrics.csv') as stream:
                 rows = list(csv.DictReader(stream))[1:]
             seconds.append(np.median([float(r['seconds_per_update']) for r in rows]))
@@ -163,22 +164,34 @@ def main(argv: list[str] | None = None) -> int:
                         help="more reff_train options, e.g. '--num-envs 4 --rollout-steps 200'")
     parser.add_argument('--runs', type=Path, default=Path('runs'))
     parser.add_argument('--output', type=Path, default=Path('results'))
+    parser.add_argument('--no-train', action='store_true',
+                        help='train nothing: report the runs that have finished, say which '
+                             'are missing')
     args = parser.parse_args(argv)
     args.runs.mkdir(parents=True, exist_ok=True)
     args.output.mkdir(parents=True, exist_ok=True)
     grid = [(t, m, s) for t in args.tasks for m in args.methods for s in args.seeds]
-    train_grid(grid, args)
+    if not args.no_train:
+        train_grid(grid, args)
+    missing = [item for item in grid
+               if not finished(run_folder(args.runs, *item), args.total_steps)]
     report = [f'# Benchmark: {", ".join(args.tasks)}; methods {", ".join(args.methods)}; '
               f'seeds {", ".join(map(str, args.seeds))}; {args.total_steps:,} steps per run\n',
               f'Evaluation: {args.episodes} new episodes per run, deterministic mean actions '
               f'(section 5).\n']
+    if missing:
+        report.append('Not trained yet, so left out: ' + ', '.join(
+            f'{t} {m} seed {s}' for t, m, s in missing) + '.\n')
     summary = {}
     for task in args.tasks:
         results, raw = {}, {}
-        for method in args.methods:
+        seeds_of = {m: [s for s in args.seeds if (task, m, s) not in missing]
+                    for m in args.methods}
+        methods = [m for m in args.methods if seeds_of[m]]
+        for method in methods:
             merged: dict[str, list] = {}
             per_seed = {}
-            for seed in args.seeds:
+            for seed in seeds_of[method]:
                 folder = run_folder(args.runs, task, method, seed)
                 records = evaluation_of(folder, args.episodes)
                 per_seed[seed] = {'success_rate': 100.0 * float(np.mean(records['success'])),
@@ -187,16 +200,16 @@ def main(argv: list[str] | None = None) -> int:
                     merged.setdefault(key, []).extend(values)
             raw[method] = merged
             plateaus = [loss_plateau(run_folder(args.runs, task, method, s) / 'metrics.csv')
-                        for s in args.seeds]
-            results[method] = dict(summarise(merged), checkpoints=len(args.seeds),
+                        for s in seeds_of[method]]
+            results[method] = dict(summarise(merged), checkpoints=len(seeds_of[method]),
                                    loss_plateau=plateaus, per_seed=per_seed)
             print(f'{task} {method}: {results[method]}', flush=True)
         folder = args.output / task
         folder.mkdir(exist_ok=True)
-        curves = learning_curves(task, args.methods, args.seeds, args.runs, args.output)
+        curves = learning_curves(task, methods, seeds_of, args.runs, args.output)
         report += [f'## {task}\n', markdown_table(results), '', per_seed_table(results),
                    '', 'Runtime per training iteration (from the runs):', '',
-                   runtime_table(task, args.methods, args.seeds, args.runs),
+                   runtime_table(task, methods, seeds_of, args.runs),
                    f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')

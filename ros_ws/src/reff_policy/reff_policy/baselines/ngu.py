@@ -19,8 +19,8 @@ clamped to [-1, 1] (ours). Unnormalised, the episodic term is about
 the sparse r_ext even at beta = 0.3; divided by its std alone (RLLTE's "rms") it
 sat at the clamp (a mean of 0.997-0.999 per step in updates 35-38 of a navigation1
 run): a constant reward for staying alive, which taught the robot to avoid the
-goal that ends the episode (0% training success at 1.5M steps). Centred, the novelty ranking is kept and the survival
-bias goes.
+goal that ends the episode (0% training success at 1.5M steps). Centred, the
+novelty ranking is kept and the survival bias goes.
 
 On-policy, per rollout: the episodic memory of step t of env n is every state of
 that env's episode up to s_t, including the part of the episode that began in an
