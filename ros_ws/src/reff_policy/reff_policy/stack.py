@@ -80,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--max-episode-steps', type=int, default=None,
                         help="the simulator's time limit (default: the task's 1000)")
     parser.add_argument('--duration', type=float, default=None,
-                        help='stop after this many seconds (default: run until Ctrl-C)')
+                        help='stop this many seconds after every node is up (default: run until '
+                             'Ctrl-C)')
     training = parser.add_argument_group('online training (policy_node mode:=train)')
     training.add_argument('--train', action='store_true',
                           help='train the policy over the topics (needs --lockstep); the '
@@ -203,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
         failed = None
         try:
             start_stack(node_commands(args, checkpoint), processes=processes)
+            # The duration counts from a running stack: on a busy machine the policy
+            # node's start (torch) can take longer than a short --duration.
+            processes.wait_ready(['policy_node'], 300.0)
             begin = time.monotonic()
             while args.duration is None or time.monotonic() - begin < args.duration:
                 failed = next((n for n, p in processes.items() if p.poll() is not None), None)
