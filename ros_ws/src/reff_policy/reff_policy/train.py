@@ -32,7 +32,7 @@ from reff_policy.baselines import Baseline, make_baseline
 from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
 from reff_policy.baselines.transitions import Transitions
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
-from reff_policy.config import config_from_arguments, parser_for, TrainConfig
+from reff_policy.config import BASELINES, config_from_arguments, parser_for, TrainConfig
 from reff_policy.ppo import bootstrap_truncated, explained_variance, generalized_advantages
 from reff_policy.ppo_update import ppo_update
 from reff_reward.intrinsic_reward import RewardWeights
@@ -93,13 +93,16 @@ class Trainer:
         self.quiet = quiet
         torch.set_num_threads(config.threads)
         seed_everything(config.seed)
-        probe = gymnasium.make(config.gym_env or config.env_id)
-        observation_size = int(np.prod(probe.observation_space.shape))
-        self.action_size = int(probe.action_space.shape[0])
-        probe.close()
-        self.baseline = make_baseline(config, observation_size, self.action_size)
+        self.baseline = None
+        if config.method in BASELINES:
+            # Its parts exist before the envs (MEGA's goal source goes into their wrappers).
+            probe = gymnasium.make(config.env_id)
+            self.baseline = make_baseline(config, int(np.prod(probe.observation_space.shape)),
+                                          int(probe.action_space.shape[0]))
+            probe.close()
         self.envs = make_envs(config, self.baseline)
         base = self.envs.unwrapped
+        self.action_size = int(self.envs.single_action_space.shape[0])
         if config.gym_env:
             size = int(np.prod(self.envs.single_observation_space.shape))
             self.layout = ObservationLayout(config.gym_env, (), 0, sensor_size=size)
@@ -162,8 +165,10 @@ class Trainer:
             self.pretraining['seconds'] = time.perf_counter() - started
             if not self.quiet:
                 print(f'[{config.run_name}] pretraining: {self.pretraining}', flush=True)
-        next_observations = torch.zeros((horizon, envs_count, size))
-        extrinsic = torch.zeros((horizon, envs_count))
+        # What only a baseline reads: the true next observations and r_ext of the rollout.
+        kept = (horizon, envs_count) if baseline is not None else (0, 0)
+        next_observations = torch.zeros(kept + (size,))
+        extrinsic = torch.zeros(kept)
         tracked = baseline is not None and baseline.needs_positions
         positions = np.zeros((horizon, envs_count, 2))
         next_positions = np.zeros((horizon, envs_count, 2))
@@ -198,10 +203,10 @@ class Trainer:
                     step = self.envs.step(action.clamp(-1.0, 1.0).numpy())
                     next_observation, reward, terminated, truncated, info = step
                     reward = torch.as_tensor(reward, dtype=torch.float32)
-                    extrinsic[t] = reward
                     ended = terminated | truncated
-                    next_observations[t] = torch.as_tensor(next_observation)
-                    if ended.any():
+                    if baseline is not None:
+                        extrinsic[t] = reward
+                        next_observations[t] = torch.as_tensor(next_observation)
                         for k in np.flatnonzero(ended):
                             next_observations[t, k] = torch.as_tensor(info['final_obs'][k])
                     if tracked:
