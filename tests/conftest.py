@@ -20,3 +20,37 @@ def real_scans() -> Path:
     if not (REAL_SCANS / 'ccny_scan_tools_demo_ros2' / 'metadata.yaml').is_file():
         pytest.skip(f'real recordings not found at {REAL_SCANS}')
     return REAL_SCANS
+
+
+@pytest.fixture(autouse=True)
+def no_nodes_left(request: pytest.FixtureRequest) -> None:
+    """Fail a test that leaves a node of its own, or any on its fresh domain, in the graph."""
+    # Imported here: rclpy must not load before ROS_DOMAIN_ID is set above.
+    import ros_helpers
+
+    nodes_before = len(ros_helpers.created_nodes)
+    executors_before = len(ros_helpers.created_executors)
+    domains_before = len(ros_helpers.fresh_domains)
+    yield
+    made = ros_helpers.created_nodes[nodes_before:]
+    fresh = ros_helpers.fresh_domains[domains_before:]
+    if not made and not fresh:
+        return
+    problems = []
+    for executor in ros_helpers.created_executors[executors_before:]:
+        if not executor._reff_shut:
+            problems.append('an executor was not shut down')
+            executor.shutdown(timeout_sec=5.0)
+    for node in made:
+        if not node._reff_destroyed:
+            problems.append(f'node {node._reff_name} was not destroyed')
+            node.destroy_node()
+    names = {n._reff_name for n in made if n._reff_name != 'reff_leak_checker'}
+    domains = {n._reff_domain for n in made} | set(fresh)
+    for domain in sorted(domains):
+        heard = ros_helpers.graph_node_names(domain)
+        left = heard if domain in fresh else heard & names
+        if left:
+            problems.append(f'domain {domain} still lists {", ".join(sorted(left))}')
+    if problems:
+        pytest.fail(f'{request.node.nodeid} left ROS nodes behind: ' + '; '.join(problems))

@@ -1,4 +1,11 @@
-"""Helpers for tests of rclpy nodes: a private context and spinning until a condition holds."""
+"""Helpers for tests of rclpy nodes: private contexts that clean up, spinning, leak checks.
+
+Every node and executor made in this process is tracked. :func:`ros_context`
+shuts down the executors and destroys the nodes of its context in a ``finally``
+whatever the test did, then shuts the context down; the ``no_nodes_left``
+fixture (conftest) then asks the DDS graph itself whether any of them, or any
+node on a domain handed out by :func:`fresh_domain`, is still there.
+"""
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -8,19 +15,78 @@ import time
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
+
+DISCOVERY_WINDOW = 0.6
+"""Seconds a checker listens to the graph (a node is seen in ~0.15 s on loopback)."""
+
+created_nodes: list[Node] = []
+created_executors: list[Executor] = []
+fresh_domains: list[int] = []
+
+
+def _install_tracking() -> None:
+    if getattr(Node, '_reff_tracked', False):
+        return
+    node_init, node_destroy = Node.__init__, Node.destroy_node
+    executor_init, executor_shutdown = Executor.__init__, Executor.shutdown
+
+    def init(self: Node, *args: object, **kwargs: object) -> None:
+        node_init(self, *args, **kwargs)
+        self._reff_destroyed = False
+        self._reff_domain = self.context.get_domain_id()
+        self._reff_name = self.get_name()
+        created_nodes.append(self)
+
+    def destroy(self: Node) -> None:
+        if getattr(self, '_reff_destroyed', False):
+            return  # destroyed once already (by the test, then by ros_context)
+        self._reff_destroyed = True
+        node_destroy(self)
+
+    def executor_init_tracked(self: Executor, *args: object, **kwargs: object) -> None:
+        executor_init(self, *args, **kwargs)
+        self._reff_shut = False
+        created_executors.append(self)
+
+    def shutdown(self: Executor, *args: object, **kwargs: object) -> bool:
+        self._reff_shut = True
+        return executor_shutdown(self, *args, **kwargs)
+
+    Node.__init__, Node.destroy_node = init, destroy
+    Executor.__init__, Executor.shutdown = executor_init_tracked, shutdown
+    Node._reff_tracked = True
+
+
+_install_tracking()
+
+
+def live_nodes() -> list[Node]:
+    """Return the nodes made in this process and not destroyed."""
+    return [n for n in created_nodes if not n._reff_destroyed]
 
 
 @contextmanager
 def ros_context(domain_id: int | None = None) -> Iterator[Context]:
-    """Yield a private, initialised rclpy context (ROS_DOMAIN_ID's domain unless given)."""
+    """Yield a private, initialised rclpy context (ROS_DOMAIN_ID's domain unless given).
+
+    On exit its executors are shut down and its nodes destroyed, even when the
+    test failed half-way, so that nothing of it stays in the DDS graph.
+    """
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     try:
         yield context
     finally:
-        rclpy.shutdown(context=context)
+        for executor in created_executors:
+            if executor._context is context and not executor._reff_shut:
+                executor.shutdown(timeout_sec=5.0)
+        for node in live_nodes():
+            if node.context is context:
+                node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        context.destroy()
 
 
 def spin_until(executor: SingleThreadedExecutor, condition: Callable[[], bool],
@@ -48,6 +114,30 @@ class Probe:
 
 
 def fresh_domain() -> int:
-    """Return a domain id other than this test run's, for a test that must hear no one else."""
+    """Return a domain id other than this test run's, for a test that must hear no one else.
+
+    The ``no_nodes_left`` fixture checks after the test that no node is left on it.
+    """
     taken = int(os.environ.get('ROS_DOMAIN_ID', '0'))
-    return random.SystemRandom().choice([d for d in range(1, 102) if d != taken])
+    domain = random.SystemRandom().choice([d for d in range(1, 102) if d != taken])
+    fresh_domains.append(domain)
+    return domain
+
+
+def graph_node_names(domain_id: int, window: float = DISCOVERY_WINDOW) -> set[str]:
+    """Return the names of the nodes a new participant on ``domain_id`` hears within ``window``."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    checker = Node('reff_leak_checker', context=context)
+    seen: set[str] = set()
+    try:
+        deadline = time.monotonic() + window
+        while time.monotonic() < deadline:
+            seen.update(name for name, _ in checker.get_node_names_and_namespaces())
+            time.sleep(0.05)
+    finally:
+        checker.destroy_node()
+        rclpy.try_shutdown(context=context)
+        context.destroy()
+    seen.discard('reff_leak_checker')
+    return seen

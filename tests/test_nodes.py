@@ -3,7 +3,7 @@
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist, Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -49,17 +49,19 @@ def test_lockstep_topics_match_the_in_process_env_and_reward():
         scans = probe.listen(LaserScan, 'scan/goal', qos.LOCKSTEP)
         records = probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
         driver = Node('driver', context=context)
-        commands = driver.create_publisher(Twist, 'cmd_vel', qos.LOCKSTEP)
+        commands = driver.create_publisher(TwistStamped, 'cmd_vel', qos.LOCKSTEP)
         executor = SingleThreadedExecutor(context=context)
         for node in (sim, reward, probe.node, driver):
             executor.add_node(node)
-        assert spin_until(executor, lambda: len(outputs) == 1)
+        assert spin_until(executor, lambda: len(outputs) == 1 and len(records) == 1)
         for k, action in enumerate(actions):
-            command = Twist()
-            command.linear.x = float(action[0]) * 1.5
-            command.angular.z = float(action[1]) * 3.0
+            # Each command answers the newest observation: it carries that record's stamp.
+            command = TwistStamped()
+            command.header.stamp = records[-1].header.stamp
+            command.twist.linear.x = float(action[0]) * 1.5
+            command.twist.angular.z = float(action[1]) * 3.0
             commands.publish(command)
-            assert spin_until(executor, lambda: len(outputs) == k + 2), f'step {k}'
+            assert spin_until(executor, lambda: len(outputs) == len(records) == k + 2), f'step {k}'
         assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
         assert spin_until(executor, lambda: len(records) == steps + 1)
         steps_seen = [read_record(m) for m in records]
@@ -205,12 +207,14 @@ def test_policy_node_drives_the_simulator_in_lockstep(random_checkpoint):
             Parameter('lockstep', value=True), Parameter('seed', value=1)])
         policy = PolicyNode(context=context, parameter_overrides=[
             Parameter('checkpoint', value=str(random_checkpoint)),
-            Parameter('reliable', value=True)])
+            Parameter('lockstep', value=True)])
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(sim)
         executor.add_node(policy)
         assert spin_until(executor, lambda: policy.actions_sent >= 30, 20.0)
-        assert sim._steps >= 29 or sim._episode > 0
+        # Every command answered the observation it was for, and each moved the sim a step.
+        assert spin_until(executor, lambda: sim.counts['steps'] == policy.actions_sent, 5.0)
+        assert sim.dropped == {} and sim.counts['stalls'] == 0
         sim.destroy_node()
         policy.destroy_node()
 

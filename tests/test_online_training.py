@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import TwistStamped
 import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -19,7 +19,7 @@ from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
 from reff_policy.policy_node import PolicyNode
 from reff_reward import qos
-from reff_reward.conversions import read_record
+from reff_reward.conversions import read_record, time_to_ns
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.sim_node import SimNode
 from ros_helpers import Probe, ros_context, spin_until
@@ -70,11 +70,11 @@ def test_run_mode_sends_no_command_for_an_episode_end(tmp_path):
         sim = SimNode(context=context, parameter_overrides=[
             Parameter('lockstep', value=True), Parameter('max_episode_steps', value=6)])
         policy = PolicyNode(context=context, parameter_overrides=[
-            Parameter('checkpoint', value=str(checkpoint)), Parameter('reliable', value=True),
+            Parameter('checkpoint', value=str(checkpoint)), Parameter('lockstep', value=True),
             Parameter('use_step_records', value=True)])
         probe = Probe(context)
         records = probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
-        commands = probe.listen(Twist, 'cmd_vel', qos.LOCKSTEP)
+        commands = probe.listen(TwistStamped, 'cmd_vel', qos.LOCKSTEP)
         executor = SingleThreadedExecutor(context=context)
         for node in (sim, policy, probe.node):
             executor.add_node(node)
@@ -89,6 +89,13 @@ def test_run_mode_sends_no_command_for_an_episode_end(tmp_path):
         answered = len(decoded) - len(final)
         assert answered - 1 <= policy.actions_sent <= answered
         assert answered - 1 <= len(commands) <= answered
+        # Each command names the observation it answers: distinct, never a final one.
+        stamp_of = {time_to_ns(m.header.stamp): read_record(m) for m in records}
+        answered_stamps = [time_to_ns(c.header.stamp) for c in commands]
+        assert len(set(answered_stamps)) == len(answered_stamps)
+        assert all(not (stamp_of[s]['terminated'] or stamp_of[s]['truncated'])
+                   for s in answered_stamps)
+        assert sim.dropped == {} and sim.counts['commands'] == len(commands)
         assert [r['step'] for r in decoded[:8]] == [0, 1, 2, 3, 4, 5, 6, 0]
         for node in (sim, policy, probe.node):
             node.destroy_node()

@@ -225,7 +225,9 @@ def main(argv: list[str] | None = None) -> int:
         print('reff_demo: --episodes must be at least 1', file=sys.stderr)
         return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # even if started with it ignored
+    # Ctrl-C, SIGTERM and SIGHUP stop it cleanly, even if started with SIGINT ignored.
+    for number in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(number, signal.default_int_handler)
     return run_demo(args)
 
 

@@ -6,7 +6,13 @@ streams the checkpoint expects (``scan/<category>`` for its categories,
 ``imu/data_raw``, ``imu/mag``, ``odom``), assembles one observation per stamp
 exactly as the Gymnasium env lays it out, and publishes ``cmd_vel``
 (geometry_msgs/Twist, linear.x m/s and angular.z rad/s) with the deterministic
-mean action, once per observation (the control rate is the sensor rate). With
+mean action, once per observation (the control rate is the sensor rate), never
+for an observation older than the last one answered. With ``lockstep`` (the
+stack sets it) the streams are reliable and deep and each command is a
+geometry_msgs/TwistStamped carrying the stamp of the observation it answers
+(:mod:`reff_reward.lockstep`); observations of another simulator session are
+dropped and counted, and an observation the simulator publishes again (after a
+stall) gets the same command again. With
 ``use_step_records`` (the stack sets it) it also waits for the simulator's
 ``reff/step`` record of each stamp and sends nothing for the final observation
 of an episode: the simulator starts the next episode by itself, and a command
@@ -29,7 +35,8 @@ from pathlib import Path
 import re
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist, Vector3Stamped
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -42,8 +49,9 @@ from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
 from reff_reward import qos
 from reff_reward.conversions import (
-    read_record, scan_problem, scan_ranges, time_to_ns, vector3_array)
+    ns_to_time, read_record, scan_problem, scan_ranges, time_to_ns, vector3_array)
 from reff_reward.discovery import spin_node
+from reff_reward.lockstep import ObservationGate
 from reff_reward.scan_model import scan_to_vicinity
 from reff_sim.point_robot import PointRobotConfig
 from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT
@@ -65,7 +73,15 @@ class PolicyNode(Node):
             description="the LiDAR categories the topics carry; [''] takes the checkpoint's",
             read_only=True)).value
         reliable = self.declare_parameter('reliable', False, ParameterDescriptor(
-            description='reliable deep queues (lockstep runs)', read_only=True)).value
+            description='reliable deep queues', read_only=True)).value
+        self.lockstep = self.declare_parameter('lockstep', False, ParameterDescriptor(
+            description='answer a lockstep simulator: reliable deep queues, TwistStamped '
+                        'commands stamped with the observation they answer',
+            read_only=True)).value
+        reliable = reliable or self.lockstep
+        session = self.declare_parameter('session', '', ParameterDescriptor(
+            description="the simulator session to answer; '' takes the first step record's",
+            read_only=True)).value
         self.use_step_records = self.declare_parameter(
             'use_step_records', False, ParameterDescriptor(
                 description="wait for each stamp's reff/step record; no command at episode ends",
@@ -96,7 +112,10 @@ class PolicyNode(Node):
         self._odom_subscription = self.create_subscription(
             Odometry, 'odom', lambda m: self._store('odom', m), stream_qos)
         self._cmd_publisher = self.create_publisher(
-            Twist, 'cmd_vel', qos.LOCKSTEP if reliable else qos.RELIABLE)
+            TwistStamped if self.lockstep else Twist, 'cmd_vel',
+            qos.LOCKSTEP if reliable else qos.RELIABLE)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                            qos.RELIABLE)
         self._needed = {('scan', c) for c in range(len(self.layout.categories))} | {
             'imu', 'mag', 'odom'}
         if self.mode == 'train':
@@ -119,8 +138,12 @@ class PolicyNode(Node):
                 self._needed.add('reward')
         self._pending: dict[int, dict] = {}
         self._last_observation: np.ndarray | None = None
+        self.gate = ObservationGate(session)
+        self._last_command: tuple[int, object] | None = None
         self.actions_sent = 0
+        self.resent = 0
         self.refused = 0
+        self._diagnostics_timer = self.create_timer(1.0, self._diagnostics_callback)
         self.get_logger().info(f'{checkpoint}: {self.layout.task}, categories '
                                f'{", ".join(self.layout.categories)}, {self.layout.num_bins} bins')
 
@@ -162,13 +185,42 @@ class PolicyNode(Node):
 
     def _store(self, key: object, message: object) -> None:
         stamp = time_to_ns(message.header.stamp)
+        problem = self.gate.stamp_problem(stamp)
+        if problem is None and key == 'record':
+            problem = self.gate.record_problem(read_record(message))
+        if problem is None and stamp == self.gate.last_answered:
+            # The simulator published this observation again (a stall): answer it the same.
+            if key == 'record' and self._last_command and self._last_command[0] == stamp:
+                self._cmd_publisher.publish(self._last_command[1])
+                self.resent += 1
+            return
+        if problem is not None:
+            self.gate.drop(problem)
+            return
         entry = self._pending.setdefault(stamp, {})
         entry[key] = message
         if self._needed <= entry.keys():
             del self._pending[stamp]
             for older in [s for s in self._pending if s < stamp]:
                 del self._pending[older]
-            self._act(entry)
+            self.gate.answer(stamp)
+            self._act(stamp, entry)
+
+    def _diagnostics_callback(self) -> None:
+        message = DiagnosticArray()
+        message.header.stamp = self.get_clock().now().to_msg()
+        dropped = self.gate.dropped
+        status = DiagnosticStatus(
+            name='policy_node: observations', hardware_id=self.get_name(),
+            level=DiagnosticStatus.WARN if dropped or self.refused else DiagnosticStatus.OK,
+            message=', '.join(f'{k}: {v}' for k, v in dropped.most_common(3)) or 'ok')
+        values = {'session': self.gate.session or '', 'commands': self.actions_sent,
+                  'resent': self.resent, 'refused': self.refused,
+                  'dropped': sum(dropped.values())}
+        values.update({f'dropped: {k}': v for k, v in dropped.items()})
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        message.status = [status]
+        self._diagnostics_publisher.publish(message)
 
     def observation(self, entry: dict) -> np.ndarray | None:
         """Return the env-layout observation of one stamp, or None if it cannot be used."""
@@ -194,28 +246,34 @@ class PolicyNode(Node):
             vector3_array(mag.magnetic_field) / MAGNETIC_TESLA_PER_UNIT])
         return np.concatenate([sensors, np.concatenate(lidar)]).astype(np.float32)
 
-    def _act(self, entry: dict) -> None:
+    def _act(self, stamp: int, entry: dict) -> None:
         record = read_record(entry['record']) if self.use_step_records else None
         ended = record is not None and (record['terminated'] or record['truncated'])
         observation = self.observation(entry)
         if observation is None:
             return
         if self.learner is not None:
-            self._learn(entry, record, observation)
+            self._learn(stamp, entry, record, observation)
             return
         if ended:
             return  # the simulator starts the next episode without a command
         action = self.model.act_deterministic(torch.from_numpy(observation)[None])[0].numpy()
-        self._command(action)
+        self._command(stamp, entry['odom'].child_frame_id, action)
 
-    def _command(self, action: np.ndarray) -> None:
-        command = Twist()
-        command.linear.x = float(action[0]) * ROBOT.max_speed
-        command.angular.z = float(action[1]) * ROBOT.max_yaw_rate
+    def _command(self, stamp: int, frame_id: str, action: np.ndarray) -> None:
+        twist = Twist()
+        twist.linear.x = float(action[0]) * ROBOT.max_speed
+        twist.angular.z = float(action[1]) * ROBOT.max_yaw_rate
+        command = twist
+        if self.lockstep:
+            command = TwistStamped(twist=twist)
+            command.header.stamp = ns_to_time(stamp)
+            command.header.frame_id = frame_id
         self._cmd_publisher.publish(command)
+        self._last_command = (stamp, command)
         self.actions_sent += 1
 
-    def _learn(self, entry: dict, record: dict, observation: np.ndarray) -> None:
+    def _learn(self, stamp: int, entry: dict, record: dict, observation: np.ndarray) -> None:
         learner = self.learner
         if self.finished:
             return
@@ -250,7 +308,7 @@ class PolicyNode(Node):
             if learner.finished:
                 self._finish()
                 return
-        self._command(action)
+        self._command(stamp, entry['odom'].child_frame_id, action)
 
     def _finish(self) -> None:
         path = self.learner.save(self.output)

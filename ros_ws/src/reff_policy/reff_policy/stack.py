@@ -3,8 +3,11 @@ reff_stack: bring up sim_node, reward_node and policy_node as separate processes
 
 There is no ``ros2 launch`` on PyPI, so this command starts the three node
 executables with their parameters, forwards their output with a prefix, and on
-Ctrl-C (or after ``--duration`` seconds) sends each SIGINT, waits for a clean
-exit and only then escalates. DDS discovery stays on loopback unless
+Ctrl-C, SIGTERM or SIGHUP (or after ``--duration`` seconds) sends each SIGINT,
+waits for a clean exit and only then escalates. The nodes die with the stack
+whatever ends it, SIGKILL included (:func:`reff_reward.discovery.die_with_launcher`).
+The three nodes share one lockstep session id, so a leftover simulator on the
+domain cannot feed them. DDS discovery stays on loopback unless
 ROS_AUTOMATIC_DISCOVERY_RANGE is already set.
 
 Without ``--checkpoint`` it writes a randomly initialised policy of the task's
@@ -24,6 +27,8 @@ import time
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_reward.discovery import PARENT_PID_VARIABLE
+from reff_reward.lockstep import new_session
 from reff_sim.tasks import task_spec
 
 
@@ -31,6 +36,7 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
     """Return the command line of each node."""
     spec = task_spec(args.task, args.level)
     lockstep = 'true' if args.lockstep else 'false'
+    session = getattr(args, 'session', None) or new_session()
     categories = '[' + ','.join(f"'{c}'" for c in spec.categories) + ']'
 
     def command(module: str, parameters: dict[str, str]) -> list[str]:
@@ -42,14 +48,15 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
     return {
         'sim_node': command('reff_sim.sim_node', dict({
             'task': args.task, 'level': str(args.level), 'seed': str(args.seed),
-            'rate': str(args.rate), 'lockstep': lockstep}, **({
+            'rate': str(args.rate), 'lockstep': lockstep, 'session': session}, **({
                 'max_episode_steps': str(args.max_episode_steps)}
                 if getattr(args, 'max_episode_steps', None) else {}))),
         'reward_node': command('reff_reward.reward_node', {
             'categories': categories, 'use_step_records': 'true', 'reliable': lockstep,
-            'max_dist': '3.0'}),
+            'max_dist': '3.0', 'session': session}),
         'policy_node': command('reff_policy.policy_node', dict({
-            'checkpoint': str(checkpoint), 'reliable': lockstep, 'use_step_records': 'true'},
+            'checkpoint': str(checkpoint), 'lockstep': lockstep, 'use_step_records': 'true',
+            'session': session},
             **_training_parameters(args))),
     }
 
@@ -134,9 +141,12 @@ def start_processes(commands: dict[str, list[str]], log_folder: Path | None = No
                     processes: NodeProcesses | None = None) -> NodeProcesses:
     """Start each command; forward its output with a ``[name]`` prefix, or to a log file."""
     processes = NodeProcesses() if processes is None else processes
+    # Each node ends when this process does, however it ends (see die_with_launcher).
+    environment = dict(os.environ, **{PARENT_PID_VARIABLE: str(os.getpid())})
     for name, command in commands.items():
         processes[name] = subprocess.Popen(command, stdout=subprocess.PIPE,
-                                           stderr=subprocess.STDOUT, text=True)
+                                           stderr=subprocess.STDOUT, text=True,
+                                           env=environment)
         processes.ready[name] = threading.Event()
         sink = None
         if log_folder is not None:
@@ -189,9 +199,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.train and not args.lockstep:
         parser.error('--train needs --lockstep (one step per command, nothing lost)')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # Ctrl-C and SIGTERM stop the stack even where the caller started it with SIGINT ignored.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    # Ctrl-C, SIGTERM and SIGHUP (a closed terminal) stop the stack cleanly, even where
+    # the caller started it with SIGINT ignored.
+    for number in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(number, signal.default_int_handler)
     with tempfile.TemporaryDirectory(prefix='reff_stack_') as scratch:
         checkpoint = args.checkpoint
         if checkpoint is None:

@@ -104,7 +104,9 @@ def read_record(message: object) -> dict[str, object]:
     values: dict[str, object] = {}
     for pair in message.status[0].values:
         text = pair.value
-        if text in ('True', 'False'):
+        if pair.key in TEXT_KEYS:
+            values[pair.key] = text
+        elif text in ('True', 'False'):
             values[pair.key] = text == 'True'
         else:
             try:
@@ -112,3 +114,7 @@ def read_record(message: object) -> dict[str, object]:
             except ValueError:
                 values[pair.key] = float(text)
     return values
+TEXT_KEYS = frozenset({'session'})
+"""Record keys whose values stay text (a session id may look like a number)."""
+
+

@@ -1,9 +1,12 @@
 """Keep DDS discovery on this machine unless the user chose otherwise, and run nodes."""
 
 from collections.abc import Callable
+import ctypes
 import os
 import signal
 import sys
+import threading
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -20,8 +23,43 @@ def localhost_by_default() -> None:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
+PARENT_PID_VARIABLE = 'REFF_PARENT_PID'
+"""Set by a launcher (reff_stack, reff_demo) to its pid: the node then ends with it."""
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_launcher() -> None:
+    """End this process (SIGTERM, so it stops cleanly) when its launcher dies.
+
+    Whatever ends the launcher, SIGKILL included, its nodes must not live on. On
+    Linux the kernel sends the signal (``PR_SET_PDEATHSIG``); elsewhere a thread
+    watches the parent pid. A no-op unless ``REFF_PARENT_PID`` names the parent.
+    """
+    text = os.environ.get(PARENT_PID_VARIABLE, '')
+    if not text.isdigit():
+        return
+    launcher = int(text)
+    armed = False
+    if sys.platform.startswith('linux'):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != launcher:  # it died before the signal was armed
+        os.kill(os.getpid(), signal.SIGTERM)
+    if not armed:
+        threading.Thread(target=_watch_parent, args=(launcher,), daemon=True).start()
+
+
+def _watch_parent(launcher: int) -> None:
+    while os.getppid() == launcher:
+        time.sleep(1.0)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
 class StopRequest:
-    """SIGINT and SIGTERM raise KeyboardInterrupt, and are remembered.
+    """SIGINT, SIGTERM and SIGHUP raise KeyboardInterrupt, and are remembered.
 
     A signal that lands while rclpy converts a message surfaces as a pybind
     ``RuntimeError`` rather than KeyboardInterrupt; :attr:`requested` tells that
@@ -33,6 +71,7 @@ class StopRequest:
         self.requested = False
         signal.signal(signal.SIGINT, self._handle)
         signal.signal(signal.SIGTERM, self._handle)
+        signal.signal(signal.SIGHUP, self._handle)
 
     def _handle(self, signum: int, frame: object) -> None:
         self.requested = True
@@ -43,7 +82,9 @@ def init_for_main(args: list[str] | None = None) -> StopRequest:
     """``rclpy.init`` for a node executable: loopback by default, our stop handling."""
     localhost_by_default()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    return StopRequest()
+    stop = StopRequest()
+    die_with_launcher()
+    return stop
 
 
 def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],

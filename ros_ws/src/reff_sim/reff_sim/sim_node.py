@@ -16,23 +16,32 @@ Publishes, every step, with one shared stamp (simulated time):
 
 ``reff/step`` carries what evaluation needs: episode, step, r_ext, dense_reward,
 cost, success, terminated, truncated, episode_start, goal_distance, goal_visible,
-x, y, yaw. ``reff/world`` is published at each episode start, in the odometry
+x, y, yaw, the action that led to the step (throttle, steering) and the
+session. ``reff/world`` is published at each episode start, in the odometry
 frame: the arena's extent, each object (namespace = its category, a cylinder of
 its footprint; moving ones where they start) and the goal; RViz and Foxglove
 draw it, and offline figures put the robot's path on it. In ``lockstep`` mode
 every stream is reliable with deep queues and the simulation advances exactly
-one step per ``cmd_vel`` message; otherwise a timer steps it at ``rate`` Hz with
-the latest command. ``cmd_vel``
-(geometry_msgs/Twist): linear.x in m/s, angular.z in rad/s, mapped to the
-action by the robot's top speed and yaw rate. The ``reset`` service
-(std_srvs/Trigger) starts a new episode.
+one step per answered observation (:mod:`reff_reward.lockstep`): ``cmd_vel`` is
+a geometry_msgs/TwistStamped whose stamp is the observation's, every other
+command (another stamp, a duplicate, another session's) is dropped and counted
+in ``/diagnostics``, and an observation left unanswered for ``stall_timeout``
+seconds is published again. Otherwise a timer steps it at ``rate`` Hz with the
+latest ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
+``cmd_vel_stamped``). Either way linear.x is in m/s and angular.z in rad/s,
+mapped to the action by the robot's top speed and yaw rate. Every stamp of a
+start carries its session's tag (1-999 ns), so a leftover simulator's streams
+never pass for this one's. The ``reset`` service (std_srvs/Trigger) starts a
+new episode.
 """
 
+from collections import Counter
 from dataclasses import dataclass
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Twist
+from geometry_msgs.msg import Point, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -44,8 +53,9 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from reff_reward import qos
-from reff_reward.conversions import array_vector3, ns_to_time, vicinity_to_scan
+from reff_reward.conversions import array_vector3, ns_to_time, time_to_ns, vicinity_to_scan
 from reff_reward.discovery import spin_node
+from reff_reward.lockstep import CommandGate, new_session, session_tag
 from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
 from reff_sim.tasks import LEVELS, TASKS
 
@@ -73,6 +83,9 @@ class SimNodeConfig:
     scan_frame_id: str
     imu_frame_id: str
     odom_frame_id: str
+    session: str
+    stall_timeout: float
+    cmd_vel_stamped: bool
 
 
 def _descriptor(text: str, **ranges: object) -> ParameterDescriptor:
@@ -103,19 +116,34 @@ class SimNode(Node):
                                                         record_qos)
         self._world_publisher = self.create_publisher(MarkerArray, 'reff/world', qos.LATCHED)
         self._clock_publisher = self.create_publisher(Clock, '/clock', qos.RELIABLE)
+        self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                            qos.RELIABLE)
+        stamped = config.lockstep or config.cmd_vel_stamped
+        # Kept for late joiners as before: a command that left before this subscription
+        # matched still arrives, and the gate refuses any old one replayed to it.
         self._cmd_subscription = self.create_subscription(
-            Twist, 'cmd_vel', self._cmd_vel_callback, record_qos)
+            TwistStamped if stamped else Twist, 'cmd_vel', self._cmd_vel_callback, record_qos)
         self._reset_service = self.create_service(Trigger, 'reset', self._reset_callback)
+        self._tag = session_tag(config.session)
+        self.gate = CommandGate(config.session)
+        self.counts: Counter = Counter()
+        self.dropped: Counter = Counter()
+        self._last_observation: list[tuple[object, object]] = []
+        self._pending_since = time.monotonic()
         self._action = np.zeros(2, dtype=np.float32)
         self._sim_ns = 0
         self._episode = -1
         self._start_episode(seed=config.seed)
         self._timer = (None if config.lockstep
                        else self.create_timer(1.0 / config.rate, self._timer_callback))
+        self._watchdog = (self.create_timer(min(0.25, config.stall_timeout / 4.0),
+                                            self._watchdog_callback)
+                          if config.lockstep and config.stall_timeout > 0.0 else None)
+        self._diagnostics_timer = self.create_timer(1.0, self._diagnostics_callback)
         self.get_logger().info(
             f'{config.task}{config.level} seed {config.seed}, '
-            f'{"lockstep" if config.lockstep else f"{config.rate:g} Hz"}, categories '
-            f'{", ".join(self.env.categories)}')
+            f'{"lockstep" if config.lockstep else f"{config.rate:g} Hz"}, session '
+            f'{config.session}, categories {", ".join(self.env.categories)}')
 
     def _declare_parameters(self) -> SimNodeConfig:
         values = {}
@@ -141,27 +169,79 @@ class SimNode(Node):
             ('scan_frame_id', 'base_scan', _descriptor('frame of the LiDAR scans')),
             ('imu_frame_id', 'imu_link', _descriptor('frame of the IMU')),
             ('odom_frame_id', 'odom', _descriptor('odometry frame')),
+            ('session', '', _descriptor(
+                "id of this start, written into every step record; '' draws a fresh one")),
+            ('stall_timeout', 2.0, _descriptor(
+                'lockstep: seconds without a valid command before the pending observation is '
+                'published again (0 never)', floating_point_range=[FloatingPointRange(
+                    from_value=0.0, to_value=3600.0)])),
+            ('cmd_vel_stamped', False, _descriptor(
+                'when not in lockstep, read cmd_vel as geometry_msgs/TwistStamped '
+                '(lockstep always does)')),
         ]
         for name, default, descriptor in specs:
             values[name] = self.declare_parameter(name, default, descriptor).value
         if values['task'] not in TASKS:
             raise ValueError(f'task must be one of {", ".join(TASKS)}, got {values["task"]!r}')
+        values['session'] = values['session'] or new_session()
         return SimNodeConfig(**values)
 
     # ---------------------------------------------------------------- callbacks
-    def _cmd_vel_callback(self, message: Twist) -> None:
+    def _cmd_vel_callback(self, message: Twist | TwistStamped) -> None:
+        twist = message.twist if isinstance(message, TwistStamped) else message
         robot = self.env.robot.config
-        throttle = message.linear.x / robot.max_speed
-        steering = message.angular.z / robot.max_yaw_rate
+        throttle = twist.linear.x / robot.max_speed
+        steering = twist.angular.z / robot.max_yaw_rate
+        reason = None
         if not (math.isfinite(throttle) and math.isfinite(steering)):
-            self.get_logger().warning('dropped a cmd_vel with a non-finite velocity')
+            reason = 'non-finite velocity'
+        elif self.config.lockstep:
+            reason = self.gate.admit(time_to_ns(message.header.stamp))
+        if reason is not None:
+            self.dropped[reason] += 1
+            if self.dropped[reason] == 1:
+                self.get_logger().warning(f'dropped a cmd_vel: {reason}')
             return
+        self.counts['commands'] += 1
         self._action = np.clip(np.array([throttle, steering], dtype=np.float32), -1.0, 1.0)
         if self.config.lockstep:
             self._advance()
 
     def _timer_callback(self) -> None:
         self._advance()
+
+    def _watchdog_callback(self) -> None:
+        now = time.monotonic()
+        # Nobody to answer yet (the stack is still starting): that is no stall.
+        if self.gate.pending is None or self._cmd_subscription.get_publisher_count() == 0:
+            self._pending_since = now
+            return
+        if now - self._pending_since < self.config.stall_timeout:
+            return
+        self.counts['stalls'] += 1
+        if self.counts['stalls'] == 1:
+            self.get_logger().warning(
+                f'no command for {self.config.stall_timeout:g} s: publishing the pending '
+                'observation again')
+        for publisher, message in self._last_observation:
+            publisher.publish(message)
+        self._pending_since = now
+
+    def _diagnostics_callback(self) -> None:
+        message = DiagnosticArray()
+        message.header.stamp = self.get_clock().now().to_msg()
+        dropped = self.dropped
+        level = DiagnosticStatus.WARN if dropped or self.counts['stalls'] else DiagnosticStatus.OK
+        status = DiagnosticStatus(
+            name='sim_node: commands', level=level, hardware_id=self.get_name(),
+            message=', '.join(f'{k}: {v}' for k, v in dropped.most_common(3)) or 'ok')
+        values = {'session': self.config.session, 'steps': self.counts['steps'],
+                  'commands': self.counts['commands'], 'stalls': self.counts['stalls'],
+                  'dropped': sum(dropped.values())}
+        values.update({f'dropped: {k}': v for k, v in dropped.items()})
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        message.status = [status]
+        self._diagnostics_publisher.publish(message)
 
     def _reset_callback(self, request: Trigger.Request, response: Trigger.Response
                         ) -> Trigger.Response:
@@ -180,10 +260,11 @@ class SimNode(Node):
         self._publish(observation, info, reward=0.0, terminated=False, truncated=False,
                       start=True)
         self._world_publisher.publish(world_markers(
-            self.env, ns_to_time(self._sim_ns), self.config.odom_frame_id))
+            self.env, ns_to_time(self._sim_ns + self._tag), self.config.odom_frame_id))
 
     def _advance(self) -> None:
         observation, reward, terminated, _, info = self.env.step(self._action)
+        self.counts['steps'] += 1
         self._steps += 1
         self._return += reward
         self._cost += info['cost']
@@ -198,14 +279,17 @@ class SimNode(Node):
         # Every message of a step shares one stamp, one tick of simulated time later
         # than the previous one (a reset takes a tick too, so stamps never repeat).
         self._sim_ns += int(round(self.env.world.dt * 1e9))
-        stamp = ns_to_time(self._sim_ns)
+        stamp_ns = self._sim_ns + self._tag
+        stamp = ns_to_time(stamp_ns)
         config = self.config
         self._clock_publisher.publish(Clock(clock=stamp))
+        observation_messages = []
         lidar = self.env.lidar_view(observation)
         angle_min = float(self.env.bearings[0])
         for publisher, vicinity in zip(self._scan_publishers, lidar):
-            publisher.publish(vicinity_to_scan(vicinity, angle_min, config.max_dist, stamp,
-                                               config.scan_frame_id, self.env.world.dt))
+            observation_messages.append((publisher, vicinity_to_scan(
+                vicinity, angle_min, config.max_dist, stamp, config.scan_frame_id,
+                self.env.world.dt)))
         sensors = observation[:SENSOR_SIZE].astype(np.float64)
         imu = Imu()
         imu.header.stamp = stamp
@@ -216,12 +300,12 @@ class SimNode(Node):
         for k in (0, 4, 8):
             imu.linear_acceleration_covariance[k] = SENSOR_VARIANCE
             imu.angular_velocity_covariance[k] = SENSOR_VARIANCE
-        self._imu_publisher.publish(imu)
+        observation_messages.append((self._imu_publisher, imu))
         magnetic = MagneticField()
         magnetic.header.stamp = stamp
         magnetic.header.frame_id = config.imu_frame_id
         magnetic.magnetic_field = array_vector3(sensors[9:12] * MAGNETIC_TESLA_PER_UNIT)
-        self._mag_publisher.publish(magnetic)
+        observation_messages.append((self._mag_publisher, magnetic))
         robot = self.env.robot
         odometry = Odometry()
         odometry.header.stamp = stamp
@@ -233,25 +317,36 @@ class SimNode(Node):
         odometry.pose.pose.orientation.w = math.cos(0.5 * robot.yaw)
         odometry.twist.twist.linear = array_vector3(sensors[3:6])
         odometry.twist.twist.angular = array_vector3(sensors[6:9])
-        self._odom_publisher.publish(odometry)
+        observation_messages.append((self._odom_publisher, odometry))
+        action = (0.0, 0.0) if start else (float(self._action[0]), float(self._action[1]))
         record = {
             'episode': self._episode, 'step': self._steps, 'r_ext': reward,
             'dense_reward': info['dense_reward'], 'cost': info['cost'],
             'success': info['success'], 'terminated': terminated, 'truncated': truncated,
             'episode_start': start, 'goal_distance': info['goal_distance'],
             'goal_visible': info['goal_visible'], 'x': robot.x, 'y': robot.y, 'yaw': robot.yaw,
+            'throttle': action[0], 'steering': action[1], 'session': config.session,
         }
-        self._step_publisher.publish(_record('reff/step', stamp, record))
+        # The record goes last: a node that groups by stamp has every stream when it lands.
+        observation_messages.append((self._step_publisher, _record('reff/step', stamp, record)))
+        for publisher, message in observation_messages:
+            publisher.publish(message)
+        self._last_observation = observation_messages
+        if config.lockstep and not (terminated or truncated):
+            # A final observation needs no answer: the next episode starts by itself.
+            self.gate.expect(stamp_ns)
+            self._pending_since = time.monotonic()
 
     def _publish_episode(self, success: bool) -> None:
-        stamp = ns_to_time(self._sim_ns)
+        stamp = ns_to_time(self._sim_ns + self._tag)
         record = {'episode': self._episode, 'steps': self._steps, 'return': self._return,
-                  'cost': self._cost, 'success': success}
+                  'cost': self._cost, 'success': success, 'session': self.config.session}
         self._episode_publisher.publish(_record('reff/episode', stamp, record))
 
     def destroy_node(self) -> None:
-        """Free the simulator with the node."""
-        self.env.close()
+        """Free the simulator with the node (also after a constructor that failed)."""
+        if getattr(self, 'env', None) is not None:
+            self.env.close()
         super().destroy_node()
 
 

@@ -1,0 +1,338 @@
+"""The lockstep protocol: its gates by hand, then the real stack soaked and disturbed.
+
+The soak and chaos runs start ``reff_stack --lockstep`` (three node processes over DDS)
+with one fixed random policy, on a domain of their own, and listen to its step
+records, commands and diagnostics from this process. ``REFF_SOAK_STEPS`` sets the
+soak's length (the default suite runs a short one; the issue's figure is 20,000).
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import Imu, LaserScan, MagneticField
+
+from reff_policy.actor_critic import ActorCritic
+from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_reward import qos
+from reff_reward.conversions import ns_to_time, read_record, time_to_ns
+from reff_reward.lockstep import (
+    CommandGate, in_session, new_session, ObservationGate, session_tag, TAG_MODULUS)
+from reff_sim.point_env import PointTaskEnv
+from ros_helpers import fresh_domain, Probe, ros_context, spin_until
+
+BIN = Path(sys.executable).parent
+CATEGORIES = ('buttons', 'goal', 'hazards', 'gremlins')
+SEED = 3
+EPISODE_STEPS = 400
+SOAK_STEPS = int(os.environ.get('REFF_SOAK_STEPS', '2000'))
+DT_NS = 20_000_000
+
+
+# ------------------------------------------------------------------ the gates by hand
+def test_session_tags_mark_every_stamp_of_a_session():
+    session = 'sabc'
+    tag = session_tag(session)
+    assert 1 <= tag < TAG_MODULUS and session_tag(session) == tag
+    assert in_session(5 * DT_NS + tag, session)
+    assert not in_session(5 * DT_NS + tag + 1, session)
+    assert not in_session(5 * DT_NS, session)
+    sessions = {new_session() for _ in range(50)}
+    assert len(sessions) == 50
+    # A DT_NS multiple keeps the tag: the stamp modulo TAG_MODULUS is the tag.
+    assert DT_NS % TAG_MODULUS == 0
+
+
+def test_command_gate_takes_exactly_one_answer_per_observation():
+    session = 'sgate'
+    tag = session_tag(session)
+    gate = CommandGate(session)
+    assert gate.admit(DT_NS + tag) == 'from before this start'
+    gate.expect(DT_NS + tag)
+    assert gate.admit(2 * DT_NS + tag) == 'future stamp'
+    assert gate.admit(DT_NS + tag + 1) == 'another session'
+    assert gate.admit(DT_NS + tag) is None
+    assert gate.admit(DT_NS + tag) == 'duplicate'
+    gate.expect(2 * DT_NS + tag)
+    assert gate.admit(DT_NS + tag) == 'duplicate'
+    gate.expect(3 * DT_NS + tag)  # the 2 * DT_NS observation was final: never answered
+    assert gate.admit(2 * DT_NS + tag) == 'stale stamp'
+    assert gate.admit(0 * DT_NS + tag) == 'from before this start'
+    assert gate.admit(3 * DT_NS + tag) is None
+    assert gate.admit(4 * DT_NS + tag) == 'future stamp'  # nothing is pending
+
+
+def test_observation_gate_adopts_one_session_and_never_goes_back():
+    gate = ObservationGate()
+    tag = session_tag('smine')
+    assert gate.stamp_problem(DT_NS + 7) is None  # no session known yet
+    assert gate.record_problem({'session': 'smine'}) is None
+    assert gate.session == 'smine'
+    assert gate.record_problem({'session': 'sother'}) == 'another session'
+    assert gate.stamp_problem(DT_NS + 7 + (tag != 7)) == 'another session'
+    gate.answer(3 * DT_NS + tag)
+    assert gate.stamp_problem(2 * DT_NS + tag) == 'older than the last answered'
+    assert gate.stamp_problem(3 * DT_NS + tag) is None  # the same one again: a re-send
+    assert gate.stamp_problem(4 * DT_NS + tag) is None
+    assert ObservationGate('sgiven').record_problem({'session': 'smine'}) == 'another session'
+    assert gate.record_problem({}) is None  # a simulator without sessions
+
+
+# ------------------------------------------------------------------ the real stack
+class StackRun:
+    """``reff_stack --lockstep`` on a fresh domain, heard by a probe in this process."""
+
+    def __init__(self, checkpoint: Path, *extra: str) -> None:
+        self.domain = fresh_domain()
+        self.lines: list[str] = []
+        self.stack = subprocess.Popen(
+            [str(BIN / 'reff_stack'), '--lockstep', '--seed', str(SEED), '--checkpoint',
+             str(checkpoint), '--max-episode-steps', str(EPISODE_STEPS), *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=dict(os.environ, ROS_DOMAIN_ID=str(self.domain), PYTHONUNBUFFERED='1'))
+        threading.Thread(target=lambda: self.lines.extend(iter(self.stack.stdout.readline, '')),
+                         daemon=True).start()
+
+    def stop(self) -> str:
+        if self.stack.poll() is None:
+            self.stack.send_signal(signal.SIGINT)
+        try:
+            self.stack.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.stack.kill()
+            self.stack.wait()
+        time.sleep(0.2)
+        return ''.join(self.lines)
+
+
+def listen(context: object) -> tuple[Probe, dict]:
+    probe = Probe(context, 'soak_probe')
+    streams = {
+        'records': probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP),
+        'commands': probe.listen(TwistStamped, 'cmd_vel', qos.LOCKSTEP),
+        'diagnostics': probe.listen(DiagnosticArray, '/diagnostics', qos.RELIABLE),
+    }
+    return probe, streams
+
+
+def latest_status(diagnostics: list, name: str) -> dict:
+    """Return the newest /diagnostics values of the status called ``name``."""
+    for message in reversed(diagnostics):
+        for status in message.status:
+            if status.name == name:
+                return {pair.key: pair.value for pair in status.values}
+    return {}
+
+
+def replay_in_process(records: list[dict]) -> list[dict]:
+    """Step PointTaskEnv with the actions the records say were applied; return its records."""
+    env = PointTaskEnv('navigation', 1)
+    expected = []
+    observation, info = env.reset(seed=SEED)
+    steps = 0
+    keys = ('r_ext', 'cost', 'success', 'goal_distance', 'goal_visible')
+    for record in records:
+        if record['episode_start']:
+            if expected:
+                observation, info = env.reset()
+            steps = 0
+            expected.append({'terminated': False, 'truncated': False, 'x': env.robot.x,
+                             'y': env.robot.y, 'r_ext': 0.0,
+                             **{k: info[k] for k in keys[1:]}})
+            continue
+        action = np.array([record['throttle'], record['steering']], dtype=np.float32)
+        observation, reward, terminated, _, info = env.step(action)
+        steps += 1
+        expected.append({'terminated': terminated,
+                         'truncated': not terminated and steps >= EPISODE_STEPS,
+                         'x': env.robot.x, 'y': env.robot.y, 'r_ext': reward,
+                         **{k: info[k] for k in keys[1:]}})
+    env.close()
+    return expected
+
+
+def check_answers(records: list, commands: list) -> tuple[int, int]:
+    """Every non-final observation answered exactly once, no final one; return the counts."""
+    decoded = {time_to_ns(m.header.stamp): read_record(m) for m in records}
+    answered = [time_to_ns(c.header.stamp) for c in commands]
+    counts = dict.fromkeys(decoded, 0)
+    for stamp in answered:
+        counts[stamp] += 1  # KeyError: a command for an observation never published
+    final = {s for s, r in decoded.items() if r['terminated'] or r['truncated']}
+    newest = max(decoded)
+    # The probe may match the policy's publisher after its history of 100 has moved on.
+    heard_from = min(answered)
+    assert sum(s < heard_from for s in decoded) < 200
+    for stamp, count in counts.items():
+        if stamp < heard_from:
+            continue
+        expected = 0 if stamp in final else 1
+        if stamp == newest and count == 0:
+            continue  # its command may be in flight as the run stops
+        assert count == expected, (stamp, count, decoded[stamp])
+    return len(decoded), len(final)
+
+
+@pytest.fixture(scope='module')
+def fixed_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    import torch
+    torch.manual_seed(11)
+    path = tmp_path_factory.mktemp('policy') / 'random.pt'
+    save_checkpoint(path, ActorCritic(ObservationLayout('navigation1', CATEGORIES, 32).size),
+                    ObservationLayout('navigation1', CATEGORIES, 32))
+    return path
+
+
+def run_stack(checkpoint: Path, steps: int, disturb: object = None) -> dict:
+    """Run the stack until ``steps`` records; ``disturb(context, streams)`` may meddle."""
+    run = StackRun(checkpoint)
+    try:
+        with ros_context(run.domain) as context:
+            probe, streams = listen(context)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(probe.node)
+            records = streams['records']
+            assert spin_until(executor, lambda: len(records) >= 1, 240.0), ''.join(run.lines)
+            begin, first = time.monotonic(), len(records)
+            spy = disturb(context, executor, streams) if disturb else None
+            assert spin_until(executor, lambda: len(records) >= steps, steps / 10.0 + 60.0), (
+                len(records), ''.join(run.lines[-20:]))
+            seconds = time.monotonic() - begin
+            rate = (len(records) - first) / seconds
+            # Let every node's 1 Hz diagnostics report the end state.
+            spin_until(executor, lambda: False, 2.5)
+            result = {'records': list(records), 'commands': list(streams['commands']),
+                      'diagnostics': list(streams['diagnostics']), 'rate': rate, 'spy': spy}
+            executor.shutdown()
+    finally:
+        output = run.stop()
+    assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in output, output[-3000:]
+    result['output'] = output
+    return result
+
+
+@pytest.fixture(scope='module')
+def undisturbed(fixed_policy: Path) -> dict:
+    return run_stack(fixed_policy, SOAK_STEPS)
+
+
+def test_soak_every_observation_answered_once_and_records_match_the_env(undisturbed):
+    records = [read_record(m) for m in undisturbed['records']]
+    observations, finals = check_answers(undisturbed['records'], undisturbed['commands'])
+    sim = latest_status(undisturbed['diagnostics'], 'sim_node: commands')
+    assert sim['stalls'] == '0' and sim['dropped'] == '0', sim
+    assert int(sim['commands']) == int(sim['steps']) >= SOAK_STEPS - 1
+    assert [r['step'] for r in records[:3]] == [0, 1, 2] and records[0]['episode_start']
+    assert finals >= SOAK_STEPS // EPISODE_STEPS - 1
+    expected = replay_in_process(records)
+    for k, (got, want) in enumerate(zip(records, expected)):
+        assert {key: got[key] for key in want} == want, f'record {k}'
+    print(f'soak: {observations} observations, {finals} episode ends, '
+          f'{undisturbed["rate"]:.0f} steps/s, stalls {sim["stalls"]}, '
+          f'dropped commands {sim["dropped"]}')
+
+
+class Stranger:
+    """A foreign node on the run's domain.
+
+    It sends stale, future and foreign-session commands, and replays old
+    observations on transient-local publishers.
+    """
+
+    def __init__(self, context: object, executor: SingleThreadedExecutor, streams: dict
+                 ) -> None:
+        self.node = Node('stranger', context=context)
+        executor.add_node(self.node)
+        self.sent = {'commands': 0, 'observations': 0}
+        records = streams['records']
+        spin_until(executor, lambda: len(records) >= 60, 60.0)
+        history = {time_to_ns(m.header.stamp): m for m in records}
+        stamps = sorted(history)
+        session = read_record(records[-1])['session']
+        commands = self.node.create_publisher(TwistStamped, 'cmd_vel', qos.LOCKSTEP)
+        streams_out = {name: self.node.create_publisher(kind, name, qos.LOCKSTEP)
+                       for name, kind in [(f'scan/{c}', LaserScan) for c in CATEGORIES]
+                       + [('imu/data_raw', Imu), ('imu/mag', MagneticField),
+                          ('odom', Odometry)]}
+        steps_out = self.node.create_publisher(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
+        spin_until(executor, lambda: commands.get_subscription_count() >= 1
+                   and steps_out.get_subscription_count() >= 3, 20.0)
+        newest = stamps[-1]
+        # Future stamps far enough ahead that the running simulator cannot reach them.
+        for stamp in (stamps[5], stamps[20], newest + 10**7 * DT_NS, newest + 10**8 * DT_NS,
+                      newest + 1, stamps[30] + 1):
+            command = TwistStamped()
+            command.header.stamp = ns_to_time(stamp)
+            command.twist.linear.x = 1.5
+            commands.publish(command)
+            self.sent['commands'] += 1
+        # Old observations, as a leftover participant's history would hand them over:
+        # the full set of streams of ten answered stamps, records included.
+        self.replayed = stamps[10:20]
+        for stamp in self.replayed:
+            record = history[stamp]
+            for name, publisher in streams_out.items():
+                message = publisher.msg_type()
+                message.header.stamp = record.header.stamp
+                if isinstance(message, LaserScan):
+                    message.angle_increment, message.range_max = 0.196, 3.0
+                    message.ranges = np.full(32, np.inf, dtype=np.float32)
+                publisher.publish(message)
+            steps_out.publish(record)
+            self.sent['observations'] += 1
+        # A record of another session with a fresh-looking stamp.
+        foreign = DiagnosticArray()
+        foreign.header.stamp = ns_to_time(newest + 10**7 * DT_NS + 1)
+        foreign.status = [DiagnosticStatus(name='reff/step', values=[
+            pair if pair.key != 'session' else KeyValue(key='session', value='sforeign')
+            for pair in records[-1].status[0].values])]
+        steps_out.publish(foreign)
+        self.session = session
+
+
+def test_chaos_a_stranger_changes_nothing_and_every_foreign_message_is_counted(
+        fixed_policy, undisturbed):
+    steps = min(SOAK_STEPS, 1500)
+    disturbed = run_stack(fixed_policy, steps, Stranger)
+    stranger = disturbed['spy']
+    # The probe hears the stranger too: keep the simulator's records, once each.
+    own, seen = [], set()
+    for message in disturbed['records']:
+        stamp = time_to_ns(message.header.stamp)
+        if in_session(stamp, stranger.session) and stamp not in seen:
+            seen.add(stamp)
+            own.append(message)
+    assert len(own) == len(disturbed['records']) - 11
+    records = [read_record(m) for m in own]
+    reference = [read_record(m) for m in undisturbed['records']]
+    assert len(records) >= steps
+    # The same seed and policy: the disturbed run is the undisturbed one, step for step.
+    keys = [k for k in reference[0] if k != 'session']
+    for k, (got, want) in enumerate(zip(records, reference)):
+        assert {key: got[key] for key in keys} == {key: want[key] for key in keys}, f'record {k}'
+    # The policy's commands name the robot's frame; the stranger's name none.
+    check_answers(own, [c for c in disturbed['commands'] if c.header.frame_id])
+    sim = latest_status(disturbed['diagnostics'], 'sim_node: commands')
+    assert int(sim['dropped']) == stranger.sent['commands'] == 6, sim
+    assert (sim.get('dropped: stale stamp'), sim.get('dropped: future stamp'),
+            sim.get('dropped: another session')) == ('2', '2', '2'), sim
+    assert sim['stalls'] == '0'
+    policy = latest_status(disturbed['diagnostics'], 'policy_node: observations')
+    # Eight streams per replayed observation (four scans, IMU, field, odometry, record),
+    # and the foreign record.
+    assert policy.get('dropped: older than the last answered') == str(8 * 10), policy
+    assert policy.get('dropped: another session') == '1', policy
+    print(f'chaos: {len(records)} records identical to the undisturbed run; sim dropped '
+          f'{sim["dropped"]} foreign commands, policy dropped {policy["dropped"]} foreign '
+          'messages')
