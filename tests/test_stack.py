@@ -13,6 +13,7 @@ from geometry_msgs.msg import PointStamped, Twist, Vector3Stamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
+import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -112,3 +113,52 @@ def test_reward_node_on_the_real_recording(real_scans):
         assert np.all(np.isfinite(values))
         for node in (reward, probe.node, player):
             node.destroy_node()
+
+
+def _alive(pid: int) -> bool:
+    """Tell whether ``pid`` runs (a zombie waiting to be reaped does not)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='ascii') as stat:
+            return stat.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize('how', [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP],
+                         ids=['SIGKILL', 'SIGTERM', 'SIGHUP'])
+def test_the_nodes_die_with_the_stack_however_it_ends(how):
+    domain = fresh_domain()
+    stack = subprocess.Popen([str(BIN / 'reff_stack'), '--lockstep'], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True,
+                             env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(stack.stdout.readline, '')),
+                              daemon=True)
+    reader.start()
+    children: list[int] = []
+    try:
+        deadline = time.monotonic() + 240.0
+        while not any('[policy_node]' in line and 'bins' in line for line in lines):
+            assert time.monotonic() < deadline and stack.poll() is None, ''.join(lines)
+            time.sleep(0.1)
+        children = [int(pid) for pid in subprocess.run(
+            ['pgrep', '-P', str(stack.pid)], capture_output=True, text=True).stdout.split()]
+        assert len(children) == 3, children
+        stack.send_signal(how)
+        deadline = time.monotonic() + 15.0
+        while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [pid for pid in children if _alive(pid)], ''.join(lines)
+        if how != signal.SIGKILL:
+            stack.wait(timeout=30)
+    finally:
+        for pid in children:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if stack.poll() is None:
+            stack.kill()
+        stack.wait(timeout=30)
+        reader.join(timeout=10)
+    if how != signal.SIGKILL:
+        # Asked to stop, the stack stops its nodes cleanly and says so.
+        assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in ''.join(lines)

@@ -177,7 +177,10 @@ def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
 
 
 def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[str, int]:
-    """SIGINT every process, wait up to ``grace`` seconds, then terminate; return exit codes."""
+    """SIGINT every process, wait up to ``grace`` seconds, then terminate; return exit codes.
+
+    Asked to stop again while waiting (a second Ctrl-C), it kills what is left.
+    """
     for process in processes.values():
         if process.poll() is None:
             process.send_signal(signal.SIGINT)
@@ -189,6 +192,11 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[st
         except subprocess.TimeoutExpired:
             process.terminate()
             codes[name] = process.wait(timeout=5.0)
+        except KeyboardInterrupt:
+            for other in processes.values():
+                if other.poll() is None:
+                    other.kill()
+            codes[name] = process.wait()
     return codes
 
 

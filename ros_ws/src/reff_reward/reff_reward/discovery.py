@@ -74,6 +74,8 @@ class StopRequest:
         signal.signal(signal.SIGHUP, self._handle)
 
     def _handle(self, signum: int, frame: object) -> None:
+        if self.requested:
+            return  # already stopping: let the clean-up finish
         self.requested = True
         raise KeyboardInterrupt
 
