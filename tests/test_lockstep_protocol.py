@@ -336,3 +336,60 @@ def test_chaos_a_stranger_changes_nothing_and_every_foreign_message_is_counted(
     print(f'chaos: {len(records)} records identical to the undisturbed run; sim dropped '
           f'{sim["dropped"]} foreign commands, policy dropped {policy["dropped"]} foreign '
           'messages')
+
+
+# ------------------------------------------------------------------ a lost message
+def test_a_lost_command_does_not_hang_the_run(fixed_policy):
+    """The sim re-publishes an unanswered observation; the policy answers it the same again."""
+    from rclpy.parameter import Parameter
+
+    from reff_policy.policy_node import PolicyNode
+    from reff_sim.sim_node import SimNode
+
+    with ros_context() as context:
+        sim = SimNode(context=context, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('seed', value=SEED),
+            Parameter('stall_timeout', value=0.5)])
+        probe = Probe(context)
+        records = probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
+        driver = Node('silent_driver', context=context)
+        commands = driver.create_publisher(TwistStamped, 'cmd_vel', qos.LOCKSTEP)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (sim, probe.node, driver):
+            executor.add_node(node)
+        # The driver "loses" its answer to the first observation: the sim publishes it again.
+        assert spin_until(executor, lambda: len(records) >= 2, 10.0)
+        assert sim.counts['stalls'] >= 1 and sim.counts['steps'] == 0
+        assert time_to_ns(records[1].header.stamp) == time_to_ns(records[0].header.stamp)
+        command = TwistStamped()
+        command.header.stamp = records[0].header.stamp
+        commands.publish(command)
+        assert spin_until(executor, lambda: sim.counts['steps'] == 1, 10.0)
+        commands.publish(command)  # and a late copy of the same answer is no second step
+        assert spin_until(executor, lambda: sim.dropped['duplicate'] == 1, 10.0)
+        assert sim.counts['steps'] == 1
+        driver.destroy_node()
+
+        # policy_node keeps the command it chose and sends it again for a re-published record.
+        policy = PolicyNode(context=context, parameter_overrides=[
+            Parameter('checkpoint', value=str(fixed_policy)), Parameter('lockstep', value=True),
+            Parameter('use_step_records', value=True)])
+        answers = probe.listen(TwistStamped, 'cmd_vel', qos.LOCKSTEP)
+        executor.add_node(policy)
+        assert spin_until(executor, lambda: policy.actions_sent >= 5, 20.0)
+        executor.remove_node(sim)  # hold the sim still, and let what is in flight land
+        sent = -1
+        while sent != policy.actions_sent:
+            sent = policy.actions_sent
+            spin_until(executor, lambda: False, 0.5)
+        assert spin_until(executor, lambda: len(answers) >= sent, 5.0)
+        last = answers[-1]
+        pending = sim._last_observation[-1][1]
+        assert time_to_ns(last.header.stamp) == time_to_ns(pending.header.stamp)
+        for publisher, message in sim._last_observation:
+            publisher.publish(message)
+        assert spin_until(executor, lambda: policy.resent == 1, 10.0)
+        assert spin_until(executor, lambda: len(answers) == sent + 1, 10.0)
+        assert policy.actions_sent == sent
+        again = answers[-1]
+        assert again.header.stamp == last.header.stamp and again.twist == last.twist
