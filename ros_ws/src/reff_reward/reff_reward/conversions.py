@@ -10,9 +10,11 @@ import math
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Vector3
+from nav_msgs.msg import Odometry
 import numpy as np
 from sensor_msgs.msg import LaserScan
 
+from reff_reward.goal_frames import Pose2D, yaw_from_quaternion
 from reff_reward.scan_model import distance_from_vicinity, FULL_CIRCLE
 
 
@@ -56,11 +58,16 @@ def scan_ranges(scan: LaserScan) -> np.ndarray:
     return np.asarray(scan.ranges, dtype=np.float64)
 
 
-def scan_problem(scan: LaserScan, max_beams: int) -> str | None:
+def scan_problem(scan: LaserScan, max_beams: int, max_dist: float = 0.0,
+                 allow_negative_increment: bool = False) -> str | None:
     """Return why a LaserScan cannot be used, or None when it is well formed.
 
     Bad readings inside a good scan (NaN, negative, out of range) are not a
     problem here: the scan model counts them and treats them as no return.
+    ``range_max = inf`` is usable when ``max_dist`` (> 0) says where vicinities
+    reach 0. With ``allow_negative_increment``, decreasing bearings (an upside-down
+    LiDAR, legal under REP 117) are accepted; a consumer that reads bins in order
+    as fixed directions (a policy's observation) keeps the default.
     """
     beams = len(scan.ranges)
     if beams == 0:
@@ -68,17 +75,31 @@ def scan_problem(scan: LaserScan, max_beams: int) -> str | None:
     if beams > max_beams:
         return f'{beams} beams, more than the {max_beams} allowed'
     increment = scan.angle_increment
-    if not math.isfinite(increment) or increment <= 0.0:
-        return f'angle_increment {increment} is not a positive finite number'
+    if not math.isfinite(increment) or increment == 0.0 or (
+            increment < 0.0 and not allow_negative_increment):
+        kind = 'non-zero' if allow_negative_increment else 'positive'
+        return f'angle_increment {increment} is not a {kind} finite number'
     if not math.isfinite(scan.angle_min):
         return f'angle_min {scan.angle_min} is not finite'
-    if beams * increment > FULL_CIRCLE + 0.5 * increment + 1e-6:
+    step = abs(increment)
+    if beams * step > FULL_CIRCLE + 0.5 * step + 1e-6:
         return f'{beams} beams {increment} rad apart span more than a full circle'
-    if not (math.isfinite(scan.range_max) and scan.range_max > 0.0):
-        return f'range_max {scan.range_max} is not a positive finite number'
+    if math.isnan(scan.range_max) or scan.range_max <= 0.0:
+        return f'range_max {scan.range_max} is not a positive number'
+    if math.isinf(scan.range_max) and not max_dist > 0.0:
+        return f'range_max {scan.range_max} is not finite and no max_dist is set'
     if not (math.isfinite(scan.range_min) and 0.0 <= scan.range_min < scan.range_max):
         return f'range_min {scan.range_min} is not in [0, range_max)'
     return None
+
+
+def odometry_pose(message: Odometry) -> tuple[int, str, Pose2D]:
+    """Return (stamp ns, frame id, planar pose of child_frame_id) of a nav_msgs/Odometry."""
+    position = message.pose.pose.position
+    q = message.pose.pose.orientation
+    pose = Pose2D(float(position.x), float(position.y),
+                  yaw_from_quaternion(q.x, q.y, q.z, q.w))
+    return time_to_ns(message.header.stamp), message.header.frame_id, pose
 
 
 def vector3_array(vector: Vector3) -> np.ndarray:
@@ -94,6 +115,10 @@ def array_vector3(values: np.ndarray) -> Vector3:
 def point_polar(point: Point) -> tuple[float, float]:
     """Return (distance, bearing) of a point in its frame's x-y plane."""
     return math.hypot(point.x, point.y), math.atan2(point.y, point.x)
+
+
+TEXT_KEYS = frozenset({'session'})
+"""Record keys whose values stay text (a session id may look like a number)."""
 
 
 def read_record(message: object) -> dict[str, object]:
@@ -114,7 +139,3 @@ def read_record(message: object) -> dict[str, object]:
             except ValueError:
                 values[pair.key] = float(text)
     return values
-TEXT_KEYS = frozenset({'session'})
-"""Record keys whose values stay text (a session id may look like a number)."""
-
-

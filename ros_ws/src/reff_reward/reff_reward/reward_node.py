@@ -18,9 +18,17 @@ reward core and publishes, stamped like the scans they came from:
 
 For a real robot, set ``categories`` to one name (e.g. ``['obstacles']``, topic
 ``scan/obstacles``, remappable) and ``goal_category`` to ``''``: the goal then
-comes from ``goal_point`` (geometry_msgs/PointStamped in the scan frame). With
-``use_step_records`` (the stack sets it) the node also waits for the simulator's
-``reff/step`` record of each stamp, which says where episodes start.
+comes from ``goal_point`` (geometry_msgs/PointStamped), either in the scan frame
+(or with no frame_id) or in the world frame of the robot's odometry (``odom``):
+the node then follows the robot's pose on ``odom_topic`` (nav_msgs/Odometry) and
+the laser's mounting on the base (``laser_x``, ``laser_y``, ``laser_yaw``), and
+puts the goal into the scan frame for every scan with the odometry sample nearest
+the scan's stamp (:mod:`reff_reward.goal_frames`). A goal it cannot place is
+refused for that scan with a counted reason, never read as if in the scan frame.
+With ``use_step_records`` (the stack sets it) the node also waits for the
+simulator's ``reff/step`` record of each stamp, which says where episodes start;
+without them, a backward stamp jump of more than ``restart_jump`` seconds (a bag
+looping, a simulator restarting) restarts the r_int history.
 
 Malformed scans (empty, too many beams, bad angles or ranges, stamps going
 backwards, beam counts differing across categories) are dropped with a reason in
@@ -34,6 +42,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
@@ -43,9 +52,11 @@ from std_msgs.msg import Bool, ColorRGBA, Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
 from reff_reward import qos
-from reff_reward.conversions import ns_to_time, scan_problem, scan_ranges, time_to_ns
+from reff_reward.conversions import (
+    ns_to_time, odometry_pose, scan_problem, scan_ranges, time_to_ns)
 from reff_reward.discovery import spin_node
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
+from reff_reward.goal_frames import Goal, GoalFrames, Pose2D
 from reff_reward.graph import LidarGraph
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
@@ -72,6 +83,19 @@ class RewardNodeConfig:
     compute_kappa: bool
     publish_graph: bool
     graph_rate: float
+    zero_is_invalid: bool
+    restart_jump: float
+    odom_topic: str
+    odom_tolerance: float
+    odom_history: float
+    laser_x: float
+    laser_y: float
+    laser_yaw: float
+
+
+def seconds_ns(seconds: float) -> int:
+    """Return seconds as integer nanoseconds."""
+    return int(round(seconds * 1e9))
 
 
 class RewardNode(Node):
@@ -90,6 +114,15 @@ class RewardNode(Node):
             for c, name in enumerate(config.categories)]
         self._goal_subscription = self.create_subscription(
             PointStamped, 'goal_point', self._goal_callback, qos.RELIABLE)
+        self._frames = GoalFrames(
+            Pose2D(config.laser_x, config.laser_y, config.laser_yaw),
+            seconds_ns(config.odom_tolerance), seconds_ns(config.odom_history),
+            seconds_ns(config.restart_jump))
+        self._odom_subscription = None
+        if not config.goal_category:
+            # Only a goal point can be in the world frame; simulated goals are scans.
+            self._odom_subscription = self.create_subscription(
+                Odometry, config.odom_topic, self._odom_callback, qos.SENSOR)
         self._step_subscription = None
         if config.use_step_records:
             self._step_subscription = self.create_subscription(
@@ -108,9 +141,11 @@ class RewardNode(Node):
         self._pending: dict[int, dict] = {}
         self._records: dict[int, bool] = {}
         self._last_stamp = [-1] * len(config.categories)
-        self._goal_point: tuple[Point, str] | None = None
+        self._goal: Goal | None = None
         self._reward = ScanSetReward(self._settings(config))
-        self.counts: Counter = Counter()
+        # Listed from the start so that /diagnostics always shows them, 0 included.
+        self.counts: Counter = Counter(dict.fromkeys(
+            ('received', 'processed', 'dropped', 'invalid', 'invalid_readings', 'restarts'), 0))
         self.reasons: Counter = Counter()
         self.compute_seconds = 0.0
         self._next_graph = 0.0
@@ -160,6 +195,33 @@ class RewardNode(Node):
             ('graph_rate', 5.0, read_only(
                 'most graph MarkerArrays per second (building them costs more than the reward)',
                 floating_point_range=[FloatingPointRange(from_value=0.01, to_value=1000.0)])),
+            ('zero_is_invalid', True, read_only(
+                '0.0 readings are invalid (no return) even when range_min is 0, as real '
+                'drivers mean them')),
+            ('restart_jump', 1.0, read_only(
+                'seconds a stamp may go back before it is a restart (bag loop, simulator '
+                'restart): the r_int history restarts; smaller steps back are dropped; '
+                'not used with use_step_records',
+                floating_point_range=[FloatingPointRange(from_value=1e-3, to_value=1e9)])),
+            ('odom_topic', 'odom', read_only(
+                'nav_msgs/Odometry of the robot base, for a goal_point in its frame '
+                "(goal_category '')")),
+            ('odom_tolerance', 0.1, read_only(
+                'seconds between a scan and the nearest odometry sample, at most, to place a '
+                'world-frame goal in the scan frame',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)])),
+            ('odom_history', 2.0, read_only(
+                'seconds of odometry kept to match scan stamps',
+                floating_point_range=positive)),
+            ('laser_x', 0.0, read_only(
+                "the scan frame's x (m) in the odometry's child frame (the base)",
+                floating_point_range=[FloatingPointRange(from_value=-1e3, to_value=1e3)])),
+            ('laser_y', 0.0, read_only(
+                "the scan frame's y (m) in the odometry's child frame (the base)",
+                floating_point_range=[FloatingPointRange(from_value=-1e3, to_value=1e3)])),
+            ('laser_yaw', 0.0, read_only(
+                "the scan frame's yaw (rad) on the base; pi for a LiDAR facing backwards",
+                floating_point_range=[FloatingPointRange(from_value=-10.0, to_value=10.0)])),
         ]
         values = {name: self.declare_parameter(name, default, descriptor).value
                   for name, default, descriptor in specs}
@@ -184,7 +246,8 @@ class RewardNode(Node):
         return ScanSetSettings(
             categories=config.categories, goal_category=config.goal_category, tau=config.tau,
             alpha=config.alpha, beta=config.beta, max_dist=config.max_dist,
-            num_bins=config.num_bins, compute_kappa=config.compute_kappa)
+            num_bins=config.num_bins, compute_kappa=config.compute_kappa,
+            zero_is_invalid=config.zero_is_invalid)
 
     # ---------------------------------------------------------------- callbacks
     def _parameters_callback(self, parameters: list) -> SetParametersResult:
@@ -209,9 +272,28 @@ class RewardNode(Node):
 
     def _goal_callback(self, message: PointStamped) -> None:
         if not (math.isfinite(message.point.x) and math.isfinite(message.point.y)):
+            # Keeping the previous goal would score progress toward a place no one asked for.
             self._count_invalid('goal_point not finite')
+            self._clear_goal('goal_point not finite')
             return
-        self._goal_point = (message.point, message.header.frame_id)
+        if not message.header.frame_id and self._goal is None:
+            self.get_logger().info('goal_point has no frame_id: taken in the scan frame')
+        self._goal = Goal(message.point.x, message.point.y, message.header.frame_id)
+
+    def _clear_goal(self, why: str) -> None:
+        if self._goal is not None:
+            self.get_logger().warning(f'goal cleared ({why}): no goal until the next good '
+                                      'goal_point')
+        self._goal = None
+
+    def _odom_callback(self, message: Odometry) -> None:
+        stamp, frame, pose = odometry_pose(message)
+        if not pose.is_finite():
+            self._count_invalid('odometry pose not finite')
+            return
+        if self._frames.add_odometry(stamp, frame, pose):
+            self.get_logger().warning('odometry stamps jumped back more than restart_jump: '
+                                      'the pose history restarts')
 
     def _step_callback(self, message: DiagnosticArray) -> None:
         start = any(pair.key == 'episode_start' and pair.value == 'True'
@@ -222,10 +304,15 @@ class RewardNode(Node):
 
     def _scan_callback(self, category: int, message: LaserScan) -> None:
         self.counts['received'] += 1
-        problem = scan_problem(message, self.config.max_beams)
+        problem = scan_problem(message, self.config.max_beams, self.config.max_dist,
+                               allow_negative_increment=True)
         stamp = time_to_ns(message.header.stamp)
         if problem is None and stamp <= self._last_stamp[category]:
-            problem = 'stamp went backwards or repeated'
+            jump = self._last_stamp[category] - stamp
+            if not self.config.use_step_records and jump > seconds_ns(self.config.restart_jump):
+                self._restart(jump)
+            else:
+                problem = 'stamp went backwards or repeated'
         if problem is not None:
             self._count_invalid(problem)
             return
@@ -233,6 +320,21 @@ class RewardNode(Node):
         entry = self._pending.setdefault(stamp, {'arrived': time.monotonic(), 'scans': {}})
         entry['scans'][category] = message
         self._try_process(stamp)
+
+    def _restart(self, jump: int) -> None:
+        """Start over after time jumped back: a bag looped or the simulator restarted."""
+        self.counts['restarts'] += 1
+        dropped = len(self._pending)
+        if dropped:
+            self.counts['dropped'] += dropped
+            self.reasons['incomplete set of scans at a restart'] += dropped
+        self._pending.clear()
+        self._last_stamp = [-1] * len(self.config.categories)
+        # A fresh reward: r_int starts again from the next observation.
+        self._reward = ScanSetReward(self._settings(self.config))
+        self.get_logger().warning(
+            f'scan stamps jumped back {jump / 1e9:.3f} s (more than restart_jump): taken as a '
+            f'restart; r_int restarts, {dropped} pending set(s) dropped')
 
     def _prune_callback(self) -> None:
         now = time.monotonic()
@@ -271,6 +373,12 @@ class RewardNode(Node):
         if self.reasons[reason] == 1:
             self.get_logger().warning(f'dropped input: {reason}')
 
+    def _count_goal_refused(self, reason: str) -> None:
+        self.counts['goal_refused'] += 1
+        self.reasons[reason] += 1
+        if self.reasons[reason] == 1:
+            self.get_logger().warning(f'goal refused (R_eff +inf for these scans): {reason}')
+
     def _try_process(self, stamp: int) -> None:
         entry = self._pending.get(stamp)
         if entry is None or len(entry['scans']) < len(self.config.categories):
@@ -286,7 +394,7 @@ class RewardNode(Node):
             self.reasons['incomplete set of scans'] += 1
         begin = time.perf_counter()
         try:
-            result = self._evaluate(entry['scans'], start)
+            result = self._evaluate(entry['scans'], start, stamp)
         except ValueError as error:
             self._count_invalid(str(error))
             return
@@ -294,13 +402,13 @@ class RewardNode(Node):
         self.counts['processed'] += 1
         self._publish(stamp, entry['scans'][0].header.frame_id, *result)
 
-    def _evaluate(self, scans: dict, start: bool) -> tuple[GraphMetrics, float]:
+    def _evaluate(self, scans: dict, start: bool, stamp: int) -> tuple[GraphMetrics, float]:
         readings = [ScanReading(scan_ranges(s), s.angle_min, s.angle_increment, s.range_min,
                                 s.range_max) for s in (scans[c] for c in range(len(scans)))]
-        goal_point = None
-        if self._goal_point is not None and self._goal_point[1] in (
-                '', scans[0].header.frame_id):
-            goal_point = (self._goal_point[0].x, self._goal_point[0].y)
+        goal_point = refused = None
+        if not self.config.goal_category and self._goal is not None:
+            goal_point, refused = self._frames.resolve(self._goal, scans[0].header.frame_id,
+                                                       stamp)
         # Graph markers cost more than the reward: build them only for a listener.
         keep = (self.config.publish_graph and time.monotonic() >= self._next_graph
                 and self._graph_publisher.get_subscription_count() > 0)
@@ -308,6 +416,10 @@ class RewardNode(Node):
             self._next_graph = time.monotonic() + 1.0 / self.config.graph_rate
         result = self._reward.evaluate(readings, start, goal_point, keep_graphs=keep)
         self.counts['invalid_readings'] += result.invalid_readings
+        if refused is not None:
+            self._count_goal_refused(refused)
+        if not self.config.goal_category and goal_point is None:
+            self.counts['scans_without_goal'] += 1
         return result.metrics, result.intrinsic
 
     def _publish(self, stamp: int, frame_id: str, metrics: GraphMetrics,

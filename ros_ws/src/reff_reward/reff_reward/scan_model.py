@@ -9,12 +9,16 @@ same quantity. Special values follow REP 117:
 * ``+inf``: no return within range, vicinity 0;
 * ``-inf``: too close to measure, vicinity 1;
 * ``NaN`` and finite readings below ``range_min`` (real drivers emit 0.0 there):
-  invalid, vicinity 0, counted in ``ScanVicinity.invalid_count``;
+  invalid, vicinity 0, counted in ``ScanVicinity.invalid_count``; with
+  ``zero_is_invalid``, 0.0 is invalid even when ``range_min`` is 0 (drivers that
+  report ``range_min = 0`` still mean "no reading" by 0.0);
 * finite readings above ``range_max``: out of the sensor's range, vicinity 0,
-  counted in ``ScanVicinity.beyond_range_count``.
+  counted in ``ScanVicinity.beyond_range_count``. ``range_max`` may be +inf
+  (a driver that states no limit) when ``max_dist`` is given.
 
 Bin ``i`` of a scan lies at bearing ``angle_min + i * angle_increment`` in the
-scan frame (REP 103: counter-clockwise from +x).
+scan frame (REP 103: counter-clockwise from +x); the increment may be negative
+(a LiDAR mounted upside down, REP 117), the bearings then decrease.
 """
 
 from dataclasses import dataclass
@@ -77,34 +81,39 @@ def ranges_to_vicinity(
     range_min: float,
     range_max: float,
     max_dist: float | None = None,
+    zero_is_invalid: bool = False,
 ) -> tuple[np.ndarray, int, int]:
     """Map raw ranges to vicinities following REP 117.
 
     :param ranges: readings in metres, any shape.
     :param range_min: the sensor's minimum valid range.
-    :param range_max: the sensor's maximum valid range.
+    :param range_max: the sensor's maximum valid range; may be +inf when
+        ``max_dist`` is given.
     :param max_dist: distance at which the vicinity reaches 0; ``range_max`` if None.
+    :param zero_is_invalid: count 0.0 readings as invalid whatever ``range_min`` says.
     :returns: (vicinities, invalid_count, beyond_range_count).
     """
     ranges = np.ascontiguousarray(ranges, dtype=np.float64)
     if not (math.isfinite(range_min) and range_min >= 0.0):
         raise ValueError(f'range_min must be finite and >= 0, got {range_min!r}')
-    if not (math.isfinite(range_max) and range_max > range_min):
-        raise ValueError(
-            f'range_max must be finite and greater than range_min ({range_min}), '
-            f'got {range_max!r}')
+    if math.isnan(range_max) or not range_max > range_min:
+        raise ValueError(f'range_max must be greater than range_min ({range_min}), '
+                         f'got {range_max!r}')
     if max_dist is None:
+        if not math.isfinite(range_max):
+            raise ValueError(f'range_max is {range_max!r}: give max_dist, the distance '
+                             'where a vicinity reaches 0')
         max_dist = range_max
     if not (math.isfinite(max_dist) and max_dist > 0.0):
         raise ValueError(f'max_dist must be a positive finite number, got {max_dist!r}')
     values = np.empty(ranges.shape)
     invalid, beyond = _map_ranges(ranges.reshape(-1), float(range_min), float(range_max),
-                                  float(max_dist), values.reshape(-1))
+                                  float(max_dist), bool(zero_is_invalid), values.reshape(-1))
     return values, int(invalid), int(beyond)
 
 
 @numba.njit(cache=True)
-def _map_ranges(ranges, range_min, range_max, max_dist, out):  # noqa: ANN001
+def _map_ranges(ranges, range_min, range_max, max_dist, zero_is_invalid, out):  # noqa: ANN001
     """Apply the REP 117 map of the module docstring; return (invalid, beyond) counts."""
     invalid = 0
     beyond = 0
@@ -117,7 +126,7 @@ def _map_ranges(ranges, range_min, range_max, max_dist, out):  # noqa: ANN001
             out[i] = 0.0
         elif r == -np.inf:
             out[i] = 1.0
-        elif r < range_min:
+        elif r < range_min or (zero_is_invalid and r == 0.0):
             invalid += 1
             out[i] = 0.0
         elif r > range_max:
@@ -168,16 +177,19 @@ def scan_to_vicinity(
     range_max: float,
     max_dist: float | None = None,
     num_bins: int | None = None,
+    zero_is_invalid: bool = False,
 ) -> ScanVicinity:
     """Turn one LaserScan-like reading into vicinities at known bearings.
 
     :param ranges: 1-D readings in metres, beam ``i`` at ``angle_min + i * angle_increment``.
     :param angle_min: bearing of the first beam in radians.
-    :param angle_increment: angle between beams in radians; must be non-zero.
+    :param angle_increment: angle between beams in radians; non-zero, negative when
+        the bearings decrease (an upside-down LiDAR).
     :param range_min: minimum valid range in metres.
-    :param range_max: maximum valid range in metres.
+    :param range_max: maximum valid range in metres (+inf allowed with ``max_dist``).
     :param max_dist: distance at which the vicinity reaches 0; ``range_max`` if None.
     :param num_bins: max-pool the beams into this many bins; keep every beam if None.
+    :param zero_is_invalid: count 0.0 readings as invalid whatever ``range_min`` says.
     """
     ranges = np.asarray(ranges, dtype=np.float64)
     if ranges.ndim != 1 or ranges.size == 0:
@@ -189,7 +201,8 @@ def scan_to_vicinity(
     if ranges.size * abs(angle_increment) > FULL_CIRCLE + 0.5 * abs(angle_increment) + 1e-9:
         raise ValueError(
             f'{ranges.size} beams {angle_increment} rad apart span more than a full circle')
-    values, invalid, beyond = ranges_to_vicinity(ranges, range_min, range_max, max_dist)
+    values, invalid, beyond = ranges_to_vicinity(ranges, range_min, range_max, max_dist,
+                                                 zero_is_invalid)
     bearings = beam_bearings(ranges.size, float(angle_min), float(angle_increment))
     full = is_full_circle(ranges.size, angle_increment)
     if num_bins is not None and num_bins != ranges.size:

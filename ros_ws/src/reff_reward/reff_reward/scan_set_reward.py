@@ -4,8 +4,10 @@ ScanSetReward: the reward of one robot from one set of per-category LaserScans.
 This is what the reward node computes for each stamp, kept free of ROS so that
 offline tools (``reff_bag_evaluate`` re-scoring a bag) compute exactly the same
 values from recorded scans: the scans' ranges become vicinities (REP 117 and the
-0.0 readings of real drivers handled by :mod:`reff_reward.scan_model`), the goal
-comes from the goal category or from a goal point in the scan frame, and
+0.0 readings of real drivers handled by :mod:`reff_reward.scan_model`; negative
+angle increments and, with ``max_dist``, ``range_max = inf`` are legal), the goal
+comes from the goal category or from a goal point in the scan frame (the reward
+node turns a world-frame goal into it, :mod:`reff_reward.goal_frames`), and
 :class:`EffectiveResistanceReward` gives R_eff, r_int and kappa. The reward is
 rebuilt, and r_int restarts, whenever the scan geometry changes.
 """
@@ -55,6 +57,8 @@ class ScanSetSettings:
     num_bins: int = 0
     """Max-pool the beams into this many bins; 0 keeps every beam."""
     compute_kappa: bool = True
+    zero_is_invalid: bool = True
+    """0.0 readings are invalid (no return) even when a scan's range_min is 0."""
 
     def reward_config(self, max_dist: float = 1.0, wrap: bool = False) -> RewardConfig:
         """Return the core's configuration (ValueError on a bad combination)."""
@@ -103,16 +107,20 @@ class ScanSetReward:
             raise ValueError('scans of one stamp differ in beam count or angles')
         first = scans[0]
         max_dist = settings.max_dist or first.range_max
+        if not math.isfinite(max_dist):
+            raise ValueError(f'range_max {first.range_max} is not finite and max_dist is 0: '
+                             'set max_dist')
         if settings.num_bins == 0 and len({(s.range_min, s.range_max) for s in scans}) == 1:
             # One call for every category when the scans share their geometry (the usual case).
             stacked = np.stack([s.ranges for s in scans])
             values, invalid, _ = ranges_to_vicinity(stacked, first.range_min, first.range_max,
-                                                    max_dist)
+                                                    max_dist, settings.zero_is_invalid)
             bearings = beam_bearings(first.ranges.size, first.angle_min, first.angle_increment)
             full_circle = is_full_circle(first.ranges.size, first.angle_increment)
         else:
             sensed = [scan_to_vicinity(s.ranges, s.angle_min, s.angle_increment, s.range_min,
-                                       s.range_max, max_dist, settings.num_bins or None)
+                                       s.range_max, max_dist, settings.num_bins or None,
+                                       settings.zero_is_invalid)
                       for s in scans]
             values = np.stack([v.values for v in sensed])
             invalid = sum(v.invalid_count for v in sensed)
