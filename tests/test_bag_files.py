@@ -188,8 +188,10 @@ def test_corrupt_chunk_is_reported(tmp_path):
     path.write_bytes(bytes(data))
     reader = BagReader(folder)
     messages = list(reader.messages())
-    assert 0 < len(messages) < 300
-    assert 'crc' in reader.damage.lower() and f'read {len(messages)} messages' in reader.damage
+    # Only the damaged chunk is skipped: the chunks after it are read too.
+    assert reader.chunks_lost == 1 and 0 < reader.messages_lost < 20
+    assert len(messages) == 300 - reader.messages_lost
+    assert 'CRC mismatch' in reader.damage and f'read {len(messages)} messages' in reader.damage
 
 
 def test_paths_that_are_not_bags(tmp_path):

@@ -12,7 +12,8 @@ kappa from the recorded scans, exactly as the reward node does, and compares
 them with the recorded values. A real robot's bag (one LaserScan topic, no
 step records) is scored with a fixed goal point, the whole bag as one episode.
 Writes ``report.json``, ``report.md`` and PNG figures; a damaged bag is
-evaluated up to the damage, and the command then exits 1.
+evaluated from every intact chunk (damaged ones are skipped), the report says
+how many chunks and messages were lost, and the command then exits 1.
 """
 
 import argparse
@@ -25,6 +26,7 @@ import sys
 import numpy as np
 
 from reff_bags.bag_reader import BagError, BagReader, MessageDecoder
+from reff_bags.mcap_scan import plural
 from reff_reward.conversions import read_record, time_to_ns
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
 
@@ -91,6 +93,9 @@ class RunReport:
     bands: dict = field(default_factory=dict)
     comparison: dict | None = None
     damage: str | None = None
+    lost_chunks: int = 0
+    lost_messages: int = 0
+    """Messages of the damaged chunks skipped (known counts; ``damage`` says if some are not)."""
 
 
 def _percentiles(values: list[float]) -> dict:
@@ -330,7 +335,7 @@ def evaluate_bag(bag: Path, rescore_values: bool = False, tau: float | None = No
         bands={'cumulative_r_int': bands([s['cumulative_r_int'] for s in series]),
                'kappa_change': bands([s['kappa_change'] for s in series])},
         comparison=compare(rows) if stack and rescore_values else None,
-        damage=reader.damage)
+        damage=reader.damage, lost_chunks=reader.chunks_lost, lost_messages=reader.messages_lost)
     return report, series
 
 
@@ -376,8 +381,9 @@ def markdown(report: RunReport) -> str:
             f'{k} {_number(v, 9) if isinstance(v, float) else v}'
             for k, v in report.comparison.items())]
     if report.damage:
-        lines += ['', f'**The bag is damaged**: {report.damage}. Figures cover the readable '
-                      'part.']
+        lines += ['', f'**The bag is damaged**: {report.damage}. Figures cover every intact '
+                      f'chunk; skipped: {plural(report.lost_chunks, "chunk")} '
+                      f'({plural(report.lost_messages, "message")}).']
     lines += ['', 'Figures: `cumulative_r_int.png`, `kappa_change.png`, `r_eff.png`, '
                   '`trajectories.png`.']
     return '\n'.join(lines) + '\n'

@@ -3,27 +3,22 @@ BagReader: read a rosbag2 MCAP bag (ours, ``ros2 bag record``'s or rosbags'), fr
 
 A bag is a folder with ``metadata.yaml`` and its ``.mcap`` files, a folder whose
 recording was killed (no ``metadata.yaml``, an ``.mcap`` without its summary), or
-a bare ``.mcap`` file. Files are read front to back, record by record, so a
-truncated or corrupt file still yields every message before the damage;
-:attr:`BagReader.damage` then says what was wrong and where, and the reader
-commands print it and exit non-zero after using the readable part.
+a bare ``.mcap`` file. Files are read chunk by chunk (:mod:`reff_bags.mcap_scan`):
+a damaged chunk is skipped and reading goes on with the next intact one, so every
+intact message is used. :attr:`BagReader.losses` lists what was skipped and
+:attr:`BagReader.damage` says it in words (chunks and messages lost, where, why);
+the reader commands print it and exit non-zero after using every intact chunk.
 """
 
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-import struct
-import zlib
 
-from mcap.exceptions import EndOfFile, McapError
-from mcap.records import Channel, DataEnd, Footer, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Schema
 from mcap_ros2.decoder import DecoderFactory
 
+from reff_bags.mcap_scan import Loss, McapScan, ScanMessage, summarise
 from reff_bags.rosbag2_metadata import METADATA_FILE, parse_qos_yaml, read_metadata, TopicInfo
-
-_READ_ERRORS = (McapError, EOFError, struct.error, zlib.error, ValueError, KeyError,
-                IndexError, OSError)
 
 
 class BagError(ValueError):
@@ -67,7 +62,7 @@ def bag_files(path: Path) -> tuple[list[Path], bool]:
 
 
 class BagReader:
-    """Reads the messages of one bag, keeping what it learns of its topics."""
+    """Reads the messages of one bag, keeping what it learns of its topics and its damage."""
 
     def __init__(self, path: Path) -> None:
         """Locate the bag's files; BagError if ``path`` is not a bag."""
@@ -76,64 +71,102 @@ class BagReader:
         self.topics: dict[str, TopicInfo] = {}
         if self.has_metadata:
             self.topics = {t.name: t for t in read_metadata(self.path).topics}
-        self.damage: str | None = None
+        self.type_texts: dict[str, bytes] = {}
+        """The schema text of each type met so far."""
         self.messages_read = 0
-        self.complete = True
-        """False when a file ended without its footer (a killed recording)."""
+        self._scans: list[McapScan] = []
+        self._some_topics = False
+
+    @property
+    def losses(self) -> list[Loss]:
+        """What the last pass skipped so far, file by file (it grows while reading)."""
+        return [loss for scan in self._scans for loss in scan.losses]
+
+    @property
+    def messages_lost(self) -> int:
+        """Messages known to be lost in the last pass (a loss may not know its count)."""
+        return sum(loss.messages or 0 for loss in self.losses)
+
+    @property
+    def chunks_lost(self) -> int:
+        """Chunks known to be lost in the last pass."""
+        return sum(loss.chunks or 0 for loss in self.losses)
+
+    @property
+    def complete(self) -> bool:
+        """False when a file was damaged or ended without its summary (a killed recording)."""
+        return not self.losses and all(scan.finished for scan in self._scans if scan.walked)
+
+    @property
+    def damage(self) -> str | None:
+        """What was wrong with the bag in the last pass, in words; None if nothing."""
+        return self.describe_damage()
+
+    def describe_damage(self, hint: bool = True) -> str | None:
+        """Return :attr:`damage`, with or without the advice to run reff_bag_recover."""
+        parts = []
+        unfinished = False
+        for scan in self._scans:
+            parts += [f'{scan.path}: {loss.describe()}' for loss in scan.losses]
+            if scan.summary_damage:
+                parts.append(f'{scan.path}: {scan.summary_damage}; read without it')
+            if scan.walked and not scan.finished:
+                unfinished = True
+                if not any(loss.cut_off for loss in scan.losses):
+                    parts.append(f'{scan.path} ends without its summary (a recording that '
+                                 'was killed?)')
+        if not parts:
+            return None
+        read = f'read {self.messages_read} messages'
+        if self._some_topics:
+            read += ' of the topics asked for'  # the losses count every topic's
+        return ('; '.join(parts) + f'; {read}, {summarise(self.losses)}'
+                + ('; run reff_bag_recover on it' if unfinished and hint else ''))
 
     def learn_topics(self) -> dict[str, TopicInfo]:
         """Fill :attr:`topics` from the channels when there is no metadata.yaml."""
         if not self.topics:
-            for _ in self.messages(set()):
-                pass
-            self.messages_read, self.damage, self.complete = 0, None, True
+            for path in self.files:
+                scan = McapScan(path)
+                if scan.read_summary():
+                    self._learn_structure(scan.records_of_summary())
+                else:
+                    self._learn_structure(scan.records(with_messages=False))
         return self.topics
 
-    def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
-        """Yield the bag's messages in file order, on ``topics`` or on all.
-
-        Stops at the first damaged record of a file and says so in :attr:`damage`.
-        """
-        for path in self.files:
-            yield from self._file_messages(path, topics)
-
-    def _file_messages(self, path: Path, topics: set[str] | None) -> Iterator[BagMessage]:
+    def _learn_structure(self, records: Iterator) -> None:
         schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        finished = False
-        with open(path, 'rb') as stream:
-            records = StreamReader(stream, validate_crcs=True).records
-            try:
-                for record in records:
-                    if isinstance(record, Message):
-                        channel = channels.get(record.channel_id)
-                        if channel is None:
-                            raise McapError(f'message on unknown channel {record.channel_id}')
-                        if topics is not None and channel.topic not in topics:
-                            continue
-                        schema = schemas.get(channel.schema_id)
-                        self.messages_read += 1
-                        yield BagMessage(channel.topic, schema.name if schema else '',
-                                         record.log_time, record.publish_time, record.data)
-                    elif isinstance(record, Schema):
-                        schemas[record.id] = record
-                    elif isinstance(record, Channel):
-                        channels[record.id] = record
-                        self._learn_topic(record, schemas.get(record.schema_id))
-                    elif isinstance(record, (DataEnd, Footer)):
-                        finished = True
-            except _READ_ERRORS as error:
-                what = ('the file ends inside a record (truncated)'
-                        if isinstance(error, (EndOfFile, EOFError))
-                        else f'{type(error).__name__}: {error}')
-                self.damage = (f'{path} is damaged near byte {stream.tell()}: {what}; '
-                               f'read {self.messages_read} messages before it')
-                self.complete = False
-                return
-        if not finished:
-            self.complete = False
-            self.damage = (f'{path} ends without its summary (a recording that was killed?); '
-                           f'read {self.messages_read} messages; run reff_bag_recover on it')
+        for record in records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+                self.type_texts.setdefault(record.name, record.data)
+            elif isinstance(record, Channel):
+                self._learn_topic(record, schemas.get(record.schema_id))
+
+    def messages(self, topics: set[str] | None = None) -> Iterator[BagMessage]:
+        """Yield the intact messages in file order, on ``topics`` or on all.
+
+        Damaged chunks are skipped; :attr:`losses` and :attr:`damage` say what was lost.
+        """
+        self.messages_read = 0
+        self._scans = []
+        self._some_topics = topics is not None
+        for path in self.files:
+            scan = McapScan(path)
+            self._scans.append(scan)
+            for record in scan.records():
+                if isinstance(record, ScanMessage):
+                    channel = record.channel
+                    if topics is not None and channel.topic not in topics:
+                        continue
+                    schema = scan.schemas.get(channel.schema_id)
+                    self.messages_read += 1
+                    yield BagMessage(channel.topic, schema.name if schema else '',
+                                     record.log_time, record.publish_time, record.data)
+                elif isinstance(record, Schema):
+                    self.type_texts.setdefault(record.name, record.data)
+                elif isinstance(record, Channel):
+                    self._learn_topic(record, scan.schemas.get(record.schema_id))
 
     def _learn_topic(self, channel: Channel, schema: Schema | None) -> None:
         if channel.topic in self.topics:
@@ -148,18 +181,17 @@ class BagReader:
             type_description_hash=channel.metadata.get('topic_type_hash', ''))
 
     def schema_texts(self) -> dict[str, bytes]:
-        """Return the schema text of each type in the bag (read from its first file)."""
-        texts = {}
-        with open(self.files[0], 'rb') as stream:
-            try:
-                for record in StreamReader(stream).records:
-                    if isinstance(record, Schema):
-                        texts.setdefault(record.name, record.data)
-                    elif isinstance(record, (DataEnd, Footer)):
-                        break
-            except _READ_ERRORS:
-                pass
-        return texts
+        """Return the schema text of each type in the bag (from the summaries, else a pass)."""
+        for path in self.files:
+            scan = McapScan(path)
+            if scan.read_summary():
+                records = scan.records_of_summary()
+            else:
+                records = scan.records(with_messages=False)
+            for record in records:
+                if isinstance(record, Schema):
+                    self.type_texts.setdefault(record.name, record.data)
+        return dict(self.type_texts)
 
 
 class MessageDecoder:

@@ -8,8 +8,10 @@ published as the recorded CDR bytes, undecoded. Options: ``rate`` (a factor on
 the recorded timing), ``loop``, ``start_offset`` (seconds into the bag),
 ``remap`` (``from:=to`` pairs), ``topics`` (a subset), ``delay`` and
 ``wait_for_subscribers`` before the first message. ``/clock`` carries the bag's
-time (the recorded ``/clock`` topic is then not replayed). A damaged bag plays
-up to the damage, then the node says what was wrong and exits non-zero.
+time (the recorded ``/clock`` topic is then not replayed). A damaged chunk of a
+bag is skipped (a warning says what it lost, as it is met) and playing goes on
+with the next intact one; at the end the node says what was lost and exits
+non-zero.
 
     reff_play BAG [--rate 2] [--loop] [--start-offset 5] [--remap /scan:=/scan/obstacles]
     ros2 run reff_bags player_node --ros-args -p bag:=bags/run1
@@ -133,19 +135,28 @@ class PlayerNode(Node):
         while rclpy.ok():
             self._play_once()
             if self.reader.damage:
-                self.get_logger().error(self.reader.damage)
+                self.get_logger().error(f'played {self.published} messages; '
+                                        f'{self.reader.damage}')
                 return 1
             if not self.loop:
                 break
         self.get_logger().info(f'played {self.published} messages')
         return 0
 
+    def _report_losses(self, reported: int) -> int:
+        losses = self.reader.losses
+        for loss in losses[reported:]:
+            self.get_logger().warning(f'{loss.path.name}: {loss.describe()}; playing on')
+        return len(losses)
+
     def _play_once(self) -> None:
         first_ns = None
         start_wall = time.monotonic()
         offset_ns = int(self.start_offset * 1e9)
         last_clock = -1
+        reported = 0
         for message in self.reader.messages(set(self._topic_publishers)):
+            reported = self._report_losses(reported)
             if first_ns is None:
                 first_ns = message.log_time_ns
             bag_ns = message.log_time_ns - first_ns
@@ -159,6 +170,7 @@ class PlayerNode(Node):
             self.published += 1
             if not rclpy.ok():
                 return
+        self._report_losses(reported)
 
 
 def run_player(args: list[str] | None = None,

@@ -6,7 +6,9 @@ It reads a rosbag2 MCAP recording (a bag folder with metadata.yaml, or a bare
 of real drivers handled by :mod:`reff_reward.scan_model`), builds the graph of
 Algorithm 1 with the scan's obstacles as one category and a fixed goal point in
 the scan frame, and prints R_eff, r_int and kappa per scan with a summary.
-No ROS installation is needed: messages are decoded by ``mcap_ros2``.
+No ROS installation is needed: messages are decoded by ``mcap_ros2``. A damaged
+chunk is skipped (reading goes on with the next one); the trace then says how
+many chunks and messages were lost and exits 1.
 """
 
 import argparse
@@ -14,10 +16,16 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import struct
 import sys
 import time
+import zlib
 
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Message, MessageIndex, Schema
+from mcap.stream_reader import breakup_chunk, StreamReader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import yaml
@@ -61,22 +69,132 @@ def mcap_files(bag: Path) -> list[Path]:
     return [bag / name for name in names]
 
 
-def read_scans(bag: Path, topic: str | None = None) -> Iterator[tuple[str, RecordedScan]]:
-    """Yield ``(topic, scan)`` for each LaserScan in the bag, on ``topic`` or on all."""
+_READ_ERRORS = (McapError, ValueError, EOFError, struct.error, zlib.error, RuntimeError,
+                IndexError, KeyError)
+"""What damaged MCAP bytes raise while they are read (lz4 raises RuntimeError)."""
+
+
+@dataclass
+class ChunkLoss:
+    """A damaged chunk :func:`read_scans` skipped (or, with ``chunks`` 0, an unreadable rest)."""
+
+    path: Path
+    offset: int
+    reason: str
+    messages: int | None = None
+    """None where no index said how many messages it held."""
+    chunks: int = 1
+
+    def describe(self) -> str:
+        """Say what was lost, where and why."""
+        counted = 'messages unknown' if self.messages is None else f'{self.messages} messages'
+        if not self.chunks:
+            return f'{self.path}: lost the rest of the file from byte {self.offset}: {self.reason}'
+        return (f'{self.path}: lost {self.chunks} chunk{"" if self.chunks == 1 else "s"} '
+                f'({counted}) at offset {self.offset}: {self.reason}')
+
+
+def _why(error: Exception) -> str:
+    return str(error) or type(error).__name__
+
+
+def _indexed_messages(stream, offsets: dict[int, int]) -> int | None:
+    """Return how many messages the message index records at ``offsets`` list."""
+    total = 0
+    try:
+        for offset in offsets.values():
+            stream.seek(offset + 9)  # past the record's opcode and length
+            total += len(MessageIndex.read(ReadDataStream(stream)).records)
+    except _READ_ERRORS:
+        return None
+    return total if offsets else None
+
+
+def _file_records(path: Path, losses: list[ChunkLoss]) -> Iterator[Schema | Channel | Message]:
+    """Yield a file's records chunk by chunk, skipping damaged chunks (added to ``losses``).
+
+    MCAP chunks stand alone: the summary's chunk index says where each one is, and a
+    file without a summary (a killed recording) is read front to back.
+    """
+    with open(path, 'rb') as stream:
+        try:
+            summary = make_reader(stream).get_summary()
+        except _READ_ERRORS:
+            summary = None
+        if summary is not None and summary.chunk_indexes:
+            yield from summary.schemas.values()
+            yield from summary.channels.values()
+            for index in sorted(summary.chunk_indexes, key=lambda i: i.chunk_start_offset):
+                try:
+                    stream.seek(index.chunk_start_offset + 9)
+                    records = breakup_chunk(Chunk.read(ReadDataStream(stream)),
+                                            validate_crc=True)
+                except _READ_ERRORS as error:
+                    losses.append(ChunkLoss(path, index.chunk_start_offset, _why(error),
+                                            _indexed_messages(stream,
+                                                              index.message_index_offsets)))
+                    continue
+                yield from records
+            return
+        stream.seek(0)
+        pending = None  # a lost chunk, counted by the message index records after it
+        end = 8  # the magic's
+        try:
+            for record in StreamReader(stream, emit_chunks=True).records:
+                start, end = end, stream.tell()
+                if isinstance(record, Chunk):
+                    try:
+                        records = breakup_chunk(record, validate_crc=True)
+                    except _READ_ERRORS as error:
+                        pending = ChunkLoss(path, start, _why(error))
+                        losses.append(pending)
+                        continue
+                    pending = None
+                    yield from records
+                elif isinstance(record, MessageIndex) and pending is not None:
+                    pending.messages = (pending.messages or 0) + len(record.records)
+                elif isinstance(record, (Schema, Channel, Message)):
+                    yield record
+        except _READ_ERRORS as error:
+            losses.append(ChunkLoss(path, end, f'unreadable ({_why(error)}; a recording cut '
+                                    'off, or damage that breaks the record framing)',
+                                    chunks=0))
+
+
+def read_scans(bag: Path, topic: str | None = None, losses: list[ChunkLoss] | None = None
+               ) -> Iterator[tuple[str, RecordedScan]]:
+    """Yield ``(topic, scan)`` for each LaserScan in the bag, on ``topic`` or on all.
+
+    Damaged chunks are skipped, and added to ``losses`` when it is given.
+    """
+    losses = [] if losses is None else losses
+    factory = DecoderFactory()
     for path in mcap_files(bag):
-        with open(path, 'rb') as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            for schema, channel, _, message in reader.iter_decoded_messages():
-                if schema is None or schema.name != LASER_SCAN:
-                    continue
-                if topic is not None and channel.topic != topic:
-                    continue
-                stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
-                yield channel.topic, RecordedScan(
-                    stamp=stamp, frame_id=message.header.frame_id,
-                    ranges=np.asarray(message.ranges, dtype=np.float64),
-                    angle_min=message.angle_min, angle_increment=message.angle_increment,
-                    range_min=message.range_min, range_max=message.range_max)
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        decoders: dict[int, object] = {}
+        for record in _file_records(path, losses):
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+                continue
+            if isinstance(record, Channel):
+                channels[record.id] = record
+                continue
+            channel = channels.get(record.channel_id)
+            schema = schemas.get(channel.schema_id) if channel is not None else None
+            if schema is None or schema.name != LASER_SCAN:
+                continue
+            if topic is not None and channel.topic != topic:
+                continue
+            if channel.id not in decoders:
+                decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
+            message = decoders[channel.id](record.data)
+            stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+            yield channel.topic, RecordedScan(
+                stamp=stamp, frame_id=message.header.frame_id,
+                ranges=np.asarray(message.ranges, dtype=np.float64),
+                angle_min=message.angle_min, angle_increment=message.angle_increment,
+                range_min=message.range_min, range_max=message.range_max)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -156,8 +274,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.every < 1:
         print('scan_trace: --every must be at least 1', file=sys.stderr)
         return 2
+    losses: list[ChunkLoss] = []
     try:
-        scans = read_scans(args.bag, args.topic)
+        scans = read_scans(args.bag, args.topic, losses)
         trace: ScanTrace | None = None
         rows = []
         invalid = dropped = 0
@@ -196,6 +315,15 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f'scan_trace: {error}', file=sys.stderr)
         return 2
+    for loss in losses:
+        print(f'scan_trace: {loss.describe()}', file=sys.stderr)
+    if losses:
+        known = sum(loss.messages or 0 for loss in losses)
+        unknown = any(loss.messages is None or not loss.chunks for loss in losses)
+        chunks = sum(loss.chunks for loss in losses)
+        print(f'scan_trace: skipped {chunks} damaged chunk{"" if chunks == 1 else "s"} '
+              f'({known}{" or more" if unknown else ""} messages lost); the trace covers '
+              'every intact chunk', file=sys.stderr)
     if not rows:
         print(f'scan_trace: no LaserScan messages found in {args.bag}', file=sys.stderr)
         return 1
@@ -209,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     if len(rows) > 1:
         print(f'reward core: {1e6 * elapsed / (len(rows) - 1):.0f} us per scan after the first '
               '(scan -> vicinity -> graph -> R_eff, r_int, kappa)')
-    return 0
+    return 1 if losses else 0
 
 
 if __name__ == '__main__':
