@@ -28,13 +28,14 @@ def test_vicinity_scan_round_trip():
     assert isinstance(scan, LaserScan)
     ranges = scan_ranges(scan)
     assert ranges.dtype == np.float64
-    assert ranges[1] == math.inf and ranges[0] == 0.0
+    # Touching is -inf (REP 117: too close), never the 0.0 that drivers mean as invalid.
+    assert ranges[1] == math.inf and ranges[0] == -math.inf
     assert ranges[5] == pytest.approx(2.25, rel=1e-6)
     assert scan.angle_max == pytest.approx(math.pi / 32 + 31 * 2 * math.pi / 32)
     back = scan_to_vicinity(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
                             scan.range_max)
     np.testing.assert_allclose(back.values, vicinity, atol=1e-6)
-    assert back.full_circle
+    assert back.full_circle and back.invalid_count == 0
     assert scan_problem(scan, 1000) is None
 
 

@@ -167,8 +167,10 @@ def check_answers(records: list, commands: list) -> tuple[int, int]:
     decoded = {time_to_ns(m.header.stamp): read_record(m) for m in records}
     answered = [time_to_ns(c.header.stamp) for c in commands]
     counts = dict.fromkeys(decoded, 0)
+    missed = [s for s in answered if s not in counts]
+    assert not missed, f'commands for {len(missed)} observations the probe never heard'
     for stamp in answered:
-        counts[stamp] += 1  # KeyError: a command for an observation never published
+        counts[stamp] += 1
     final = {s for s, r in decoded.items() if r['terminated'] or r['truncated']}
     newest = max(decoded)
     # The probe may match the policy's publisher after its history of 100 has moved on.
@@ -233,6 +235,9 @@ def test_soak_every_observation_answered_once_and_records_match_the_env(undistur
     sim = latest_status(undisturbed['diagnostics'], 'sim_node: commands')
     assert sim['stalls'] == '0' and sim['dropped'] == '0', sim
     assert int(sim['commands']) == int(sim['steps']) >= SOAK_STEPS - 1
+    reward = latest_status(undisturbed['diagnostics'], 'reward_node: inputs')
+    assert (reward['dropped'], reward['invalid'], reward['foreign']) == ('0', '0', '0'), reward
+    assert int(reward['processed']) >= SOAK_STEPS
     assert [r['step'] for r in records[:3]] == [0, 1, 2] and records[0]['episode_start']
     assert finals >= SOAK_STEPS // EPISODE_STEPS - 1
     expected = replay_in_process(records)
@@ -333,9 +338,14 @@ def test_chaos_a_stranger_changes_nothing_and_every_foreign_message_is_counted(
     # and the foreign record.
     assert policy.get('dropped: older than the last answered') == str(8 * 10), policy
     assert policy.get('dropped: another session') == '1', policy
+    # The reward node hears the four scans and the record of each replayed observation.
+    reward = latest_status(disturbed['diagnostics'], 'reward_node: inputs')
+    assert reward.get('reason: older than the last answered') == str(5 * 10), reward
+    assert reward.get('reason: another session') == '1', reward
+    assert (reward['foreign'], reward['dropped'], reward['invalid']) == ('51', '0', '0'), reward
     print(f'chaos: {len(records)} records identical to the undisturbed run; sim dropped '
-          f'{sim["dropped"]} foreign commands, policy dropped {policy["dropped"]} foreign '
-          'messages')
+          f'{sim["dropped"]} foreign commands, policy dropped {policy["dropped"]} and the '
+          f'reward node {reward["foreign"]} foreign messages')
 
 
 # ------------------------------------------------------------------ a lost message

@@ -95,7 +95,7 @@ def test_run_mode_sends_no_command_for_an_episode_end(tmp_path):
         assert len(set(answered_stamps)) == len(answered_stamps)
         assert all(not (stamp_of[s]['terminated'] or stamp_of[s]['truncated'])
                    for s in answered_stamps)
-        assert sim.dropped == {} and sim.counts['commands'] == len(commands)
+        assert sim.dropped == {} and sim.counts['stalls'] == 0
         assert [r['step'] for r in decoded[:8]] == [0, 1, 2, 3, 4, 5, 6, 0]
         for node in (sim, policy, probe.node):
             node.destroy_node()

@@ -97,7 +97,7 @@ def test_reward_node_on_the_real_recording(real_scans):
         goal.header.frame_id = 'laser'
         goal.point.x, goal.point.y = 1.5, 0.0
         goal_topic.publish(goal)
-        assert spin_until(executor, lambda: reward._goal_point is not None, 5.0)
+        assert spin_until(executor, lambda: reward._goal is not None, 5.0)
         period = 0.1  # the recording's 10 Hz
         for k, scan in enumerate(scans):
             due = time.monotonic() + period

@@ -172,7 +172,7 @@ def run_demo(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print('reff_demo: interrupted; evaluating what was recorded', flush=True)
     finally:
-        # cmd_vel keeps its last 100 commands for late joiners (lockstep QoS); a very
+        # cmd_vel keeps its last 1000 commands for late joiners (lockstep QoS); a very
         # short run may end before the recorder has found it, so give it the chance.
         _wait_for_line(logs / 'recorder_node.log', 'recording /cmd_vel',
                        recorder['recorder_node'], 5.0)

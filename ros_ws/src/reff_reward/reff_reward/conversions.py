@@ -32,12 +32,15 @@ def vicinity_to_scan(vicinity: np.ndarray, angle_min: float, max_dist: float, st
                      frame_id: str, scan_time: float) -> LaserScan:
     """Return a full-circle LaserScan whose ranges give back ``vicinity``.
 
-    A bin with vicinity v > 0 reads ``max_dist * (1 - v)`` metres; an empty bin
-    reads +inf (REP 117: no return within range).
+    A bin with vicinity 0 < v < 1 reads ``max_dist * (1 - v)`` metres; an empty bin
+    reads +inf (REP 117: no return within range) and a touching one (v = 1) -inf.
     """
     vicinity = np.asarray(vicinity, dtype=np.float64)
     count = vicinity.shape[0]
     ranges = np.where(vicinity > 0.0, distance_from_vicinity(vicinity, max_dist), np.inf)
+    # Touching reads -inf (REP 117: too close to measure), not 0.0, which drivers mean as
+    # invalid and the reward node reads as no return.
+    ranges = np.where(vicinity >= 1.0, -np.inf, ranges)
     increment = FULL_CIRCLE / count
     scan = LaserScan()
     scan.header.stamp = stamp

@@ -8,11 +8,14 @@ SENSOR = qos_profile_sensor_data
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 """Rewards, actions, episode and step records: every message matters."""
-LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Streams of a lockstep run, where no sample may be lost: reliable, deep, and kept for
-late joiners (a node started after the simulator still gets its first observation)."""
+late joiners (a node started after the simulator still gets its first observation). A
+reliable writer that keeps the last N drops its oldest unacknowledged sample for a reader
+N behind: 1000 is five seconds of a lockstep run for a reader outside the loop (the reward
+node, a recorder) starved on a loaded machine."""
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

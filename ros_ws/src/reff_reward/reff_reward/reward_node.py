@@ -26,9 +26,12 @@ puts the goal into the scan frame for every scan with the odometry sample neares
 the scan's stamp (:mod:`reff_reward.goal_frames`). A goal it cannot place is
 refused for that scan with a counted reason, never read as if in the scan frame.
 With ``use_step_records`` (the stack sets it) the node also waits for the
-simulator's ``reff/step`` record of each stamp, which says where episodes start;
-without them, a backward stamp jump of more than ``restart_jump`` seconds (a bag
-looping, a simulator restarting) restarts the r_int history.
+simulator's ``reff/step`` record of each stamp, which says where episodes start,
+and follows one simulator session (``session``, or the first record's): another
+session's messages, and any older than the newest stamp processed, are dropped
+and counted as ``foreign`` (:mod:`reff_reward.lockstep`). Without them, a
+backward stamp jump of more than ``restart_jump`` seconds (a bag looping, a
+simulator restarting) restarts the r_int history.
 
 Malformed scans (empty, too many beams, bad angles or ranges, stamps going
 backwards, beam counts differing across categories) are dropped with a reason in
@@ -53,11 +56,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from reff_reward import qos
 from reff_reward.conversions import (
-    ns_to_time, odometry_pose, scan_problem, scan_ranges, time_to_ns)
+    ns_to_time, odometry_pose, read_record, scan_problem, scan_ranges, time_to_ns)
 from reff_reward.discovery import spin_node
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
 from reff_reward.goal_frames import Goal, GoalFrames, Pose2D
 from reff_reward.graph import LidarGraph
+from reff_reward.lockstep import ObservationGate
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
 
@@ -79,6 +83,7 @@ class RewardNodeConfig:
     sync_timeout: float
     max_beams: int
     use_step_records: bool
+    session: str
     reliable: bool
     compute_kappa: bool
     publish_graph: bool
@@ -140,12 +145,14 @@ class RewardNode(Node):
                                                             qos.RELIABLE)
         self._pending: dict[int, dict] = {}
         self._records: dict[int, bool] = {}
+        self._gate = ObservationGate(config.session)
         self._last_stamp = [-1] * len(config.categories)
         self._goal: Goal | None = None
         self._reward = ScanSetReward(self._settings(config))
         # Listed from the start so that /diagnostics always shows them, 0 included.
         self.counts: Counter = Counter(dict.fromkeys(
-            ('received', 'processed', 'dropped', 'invalid', 'invalid_readings', 'restarts'), 0))
+            ('received', 'processed', 'dropped', 'invalid', 'invalid_readings', 'restarts',
+             'foreign'), 0))
         self.reasons: Counter = Counter()
         self.compute_seconds = 0.0
         self._next_graph = 0.0
@@ -189,6 +196,9 @@ class RewardNode(Node):
                 IntegerRange(from_value=1, to_value=10_000_000, step=1)])),
             ('use_step_records', False, read_only(
                 "wait for the simulator's reff/step record of each stamp (episode starts)")),
+            ('session', '', read_only(
+                "with use_step_records: the simulator session to follow; '' takes the first "
+                "step record's")),
             ('reliable', False, read_only('reliable deep queues (lockstep runs)')),
             ('compute_kappa', True, read_only('compute the algebraic connectivity')),
             ('publish_graph', True, read_only('publish the graph as a MarkerArray')),
@@ -296,17 +306,40 @@ class RewardNode(Node):
                                       'the pose history restarts')
 
     def _step_callback(self, message: DiagnosticArray) -> None:
-        start = any(pair.key == 'episode_start' and pair.value == 'True'
-                    for status in message.status for pair in status.values)
         stamp = time_to_ns(message.header.stamp)
-        self._records[stamp] = start
+        record = read_record(message)
+        if self._foreign(stamp, record):
+            return
+        self._records[stamp] = bool(record.get('episode_start', False))
         self._try_process(stamp)
+
+    def _foreign(self, stamp: int, record: dict | None = None) -> bool:
+        """With step records: tell (and count) whether a message is not for this run.
+
+        Another session's, one older than the newest processed stamp, or a copy of
+        that stamp's (the simulator re-publishing an observation after a stall).
+        """
+        if not self.config.use_step_records:
+            return False
+        gate = self._gate
+        problem = gate.stamp_problem(stamp)
+        if problem is None and record is not None:
+            problem = gate.record_problem(record)
+        if problem is None and stamp == gate.last_answered:
+            problem = 'a copy of the newest processed stamp'
+        if problem is None:
+            return False
+        self.counts['foreign'] += 1
+        self.reasons[problem] += 1
+        return True
 
     def _scan_callback(self, category: int, message: LaserScan) -> None:
         self.counts['received'] += 1
+        stamp = time_to_ns(message.header.stamp)
+        if self._foreign(stamp):
+            return
         problem = scan_problem(message, self.config.max_beams, self.config.max_dist,
                                allow_negative_increment=True)
-        stamp = time_to_ns(message.header.stamp)
         if problem is None and stamp <= self._last_stamp[category]:
             jump = self._last_stamp[category] - stamp
             if not self.config.use_step_records and jump > seconds_ns(self.config.restart_jump):
@@ -387,6 +420,7 @@ class RewardNode(Node):
             return
         del self._pending[stamp]
         start = self._records.pop(stamp, False)
+        self._gate.answer(stamp)
         # Older incomplete sets can never complete now: drop them.
         for older in [s for s in self._pending if s < stamp]:
             del self._pending[older]
