@@ -23,17 +23,19 @@ from reff_bags.bag_reader import BagReader, MessageDecoder
 from reff_bags.bag_recovery import recover_bag
 from reff_reward import qos
 from reff_reward.reward_node import RewardNode
-from ros_helpers import Probe, ros_context, spin_until
+from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'
 
 
-def start(module: str, *parameters: str) -> subprocess.Popen:
+def start(domain: int, module: str, *parameters: str) -> subprocess.Popen:
+    """Start a bag node on ``domain`` (each test's own: nothing left over can join it)."""
     command = [sys.executable, '-m', module, '--ros-args']
     for parameter in parameters:
         command += ['-p', parameter]
+    environment = dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(domain))
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, env=dict(os.environ, PYTHONUNBUFFERED='1'))
+                            text=True, env=environment)
 
 
 def wait_for_line(process: subprocess.Popen, text: str, timeout: float = 60.0) -> list[str]:
@@ -66,11 +68,12 @@ def read_strings(folder: Path, topic: str) -> list[int]:
 
 
 def test_recorder_writes_a_complete_bag_on_ctrl_c(tmp_path):
+    domain = fresh_domain()
     bag = tmp_path / 'run'
-    recorder = start('reff_bags.recorder_node', f'output:={bag}',
+    recorder = start(domain, 'reff_bags.recorder_node', f'output:={bag}',
                      "topics:=['/test/reliable', '/test/scan']", 'discovery_period:=0.1')
     wait_for_line(recorder, 'recording /test/reliable, /test/scan')
-    with ros_context() as context:
+    with ros_context(domain) as context:
         probe = Probe(context, 'publisher')
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe.node)
@@ -95,11 +98,12 @@ def test_recorder_writes_a_complete_bag_on_ctrl_c(tmp_path):
 
 
 def test_killed_recorder_is_recovered_losing_at_most_the_last_chunk(tmp_path):
+    domain = fresh_domain()
     bag = tmp_path / 'killed'
-    recorder = start('reff_bags.recorder_node', f'output:={bag}', "topics:=['/test/seq']",
+    recorder = start(domain, 'reff_bags.recorder_node', f'output:={bag}', "topics:=['/test/seq']",
                      'discovery_period:=0.1', 'flush_period:=0.2')
     wait_for_line(recorder, 'recording /test/seq')
-    with ros_context() as context:
+    with ros_context(domain) as context:
         probe = Probe(context, 'publisher')
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe.node)
@@ -122,26 +126,28 @@ def test_killed_recorder_is_recovered_losing_at_most_the_last_chunk(tmp_path):
 
 
 def test_recorder_refuses_an_existing_destination(tmp_path):
+    domain = fresh_domain()
     (tmp_path / 'taken').mkdir()
     (tmp_path / 'taken' / 'x').write_text('x')
-    recorder = start('reff_bags.recorder_node', f'output:={tmp_path / "taken"}')
+    recorder = start(domain, 'reff_bags.recorder_node', f'output:={tmp_path / "taken"}')
     output, _ = recorder.communicate(timeout=60)
     assert recorder.returncode == 2
     assert 'already exists' in output
 
 
 def test_player_plays_a_real_recording_with_remap_offset_and_clock(real_scans):
+    domain = fresh_domain()
     bag = real_scans / 'ccny_scan_tools_demo_ros2'
     reader = BagReader(bag)
     times = [m.log_time_ns for m in reader.messages()]
     expected = sum(1 for t in times if t - times[0] >= 32e9)
-    with ros_context() as context:
+    with ros_context(domain) as context:
         probe = Probe(context, 'listener')
         scans = probe.listen(LaserScan, '/scan/obstacles', qos.SENSOR)
         clock = probe.listen(Clock, '/clock', qos.RELIABLE)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe.node)
-        player = start('reff_bags.player_node', f'bag:={bag}', 'start_offset:=32.0',
+        player = start(domain, 'reff_bags.player_node', f'bag:={bag}', 'start_offset:=32.0',
                        'rate:=2.0', "remap:=['/scan:=/scan/obstacles']",
                        'wait_for_subscribers:=true')
         spin_until(executor, lambda: player.poll() is not None, timeout=60.0)
@@ -155,6 +161,7 @@ def test_player_plays_a_real_recording_with_remap_offset_and_clock(real_scans):
 
 
 def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int():
+    domain = fresh_domain()
     reader = BagReader(SAMPLE_BAG)
     decoder = MessageDecoder(reader)
     recorded = {}
@@ -163,7 +170,7 @@ def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int(
         stamp = value.header.stamp.sec * 10**9 + value.header.stamp.nanosec
         recorded[stamp] = (value.vector.x, value.vector.y, value.vector.z)
     categories = ['buttons', 'goal', 'hazards', 'gremlins']
-    with ros_context() as context:
+    with ros_context(domain) as context:
         node = RewardNode(context=context, parameter_overrides=[
             Parameter('categories', value=categories), Parameter('use_step_records', value=True),
             Parameter('reliable', value=True), Parameter('max_dist', value=3.0)])
@@ -174,7 +181,7 @@ def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int(
         executor.add_node(probe.node)
         names = [f'/scan/{c}' for c in categories] + ['/reff/step']
         topics = "topics:=['" + "', '".join(names) + "']"
-        player = start('reff_bags.player_node', f'bag:={SAMPLE_BAG}', topics, 'rate:=2.0',
+        player = start(domain, 'reff_bags.player_node', f'bag:={SAMPLE_BAG}', topics, 'rate:=2.0',
                        'wait_for_subscribers:=true')
         spin_until(executor, lambda: player.poll() is not None, timeout=90.0)
         spin_until(executor, lambda: len(replayed) >= len(recorded), timeout=10.0)
@@ -191,6 +198,7 @@ def test_replaying_a_recorded_run_into_a_fresh_reward_node_gives_back_its_r_int(
 
 
 def test_player_loops_a_bag(tmp_path):
+    domain = fresh_domain()
     from rclpy.serialization import serialize_message
 
     from reff_bags.bag_writer import BagWriter
@@ -201,12 +209,12 @@ def test_player_loops_a_bag(tmp_path):
                                    [profile_to_dict(qos.RELIABLE)])
         for k in range(10):
             writer.write(channel, serialize_message(String(data=str(k))), k * 10_000_000)
-    with ros_context() as context:
+    with ros_context(domain) as context:
         probe = Probe(context, 'listener')
         heard = probe.listen(String, '/test/loop', qos.RELIABLE)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe.node)
-        player = start('reff_bags.player_node', f'bag:={tmp_path / "short"}', 'loop:=true',
+        player = start(domain, 'reff_bags.player_node', f'bag:={tmp_path / "short"}', 'loop:=true',
                        'wait_for_subscribers:=true')
         assert spin_until(executor, lambda: len(heard) >= 35, timeout=60.0)
         player.send_signal(signal.SIGINT)

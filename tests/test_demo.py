@@ -9,6 +9,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 from conftest import REPO
+from ros_helpers import fresh_domain
 
 
 def test_demo_runs_one_short_episode_end_to_end(tmp_path):
@@ -17,7 +18,7 @@ def test_demo_runs_one_short_episode_end_to_end(tmp_path):
         [sys.executable, '-m', 'reff_policy.demo', '--episodes', '1', '--max-episode-steps',
          '40', '--bag', str(bag), '--output', str(output), '--graphs', '2'],
         cwd=REPO, capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, PYTHONUNBUFFERED='1'))
+        env=dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(fresh_domain())))
     assert result.returncode == 0, result.stdout + result.stderr
     for step in ('[1/4]', '[2/4]', '[3/4]', '[4/4]'):
         assert step in result.stdout

@@ -22,7 +22,7 @@ from reff_reward import qos
 from reff_reward.conversions import read_record, time_to_ns
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.sim_node import SimNode
-from ros_helpers import Probe, ros_context, spin_until
+from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 LAYOUT = ObservationLayout('navigation0', ('buttons', 'goal'), 32)
 
@@ -108,7 +108,7 @@ def test_a_short_online_run_over_topics_writes_a_checkpoint_run_mode_loads(tmp_p
          '200', '--rollout-steps', '100', '--max-episode-steps', '60', '--output',
          str(output)],
         capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, PYTHONUNBUFFERED='1'))
+        env=dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(fresh_domain())))
     assert result.returncode == 0, result.stdout + result.stderr
     assert 'update 2: 200 steps' in result.stdout
     assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in result.stdout

@@ -11,6 +11,7 @@ import xml.etree.ElementTree as ElementTree
 import pytest
 
 from conftest import REPO
+from ros_helpers import fresh_domain
 
 PACKAGES = ['reff_bags', 'reff_policy', 'reff_reward', 'reff_sim']
 SOURCE = REPO / 'ros_ws' / 'src'
@@ -81,7 +82,8 @@ def installed_env(install: Path) -> dict[str, str]:
     """Return an environment that uses only the colcon install's packages."""
     sites = [str(next((install / p / 'lib').glob('python3*/site-packages'))) for p in PACKAGES]
     return dict(os.environ, PYTHONPATH=os.pathsep.join(sites),
-                AMENT_PREFIX_PATH=os.pathsep.join(str(install / p) for p in PACKAGES))
+                AMENT_PREFIX_PATH=os.pathsep.join(str(install / p) for p in PACKAGES),
+                ROS_DOMAIN_ID=str(fresh_domain()))
 
 
 @pytest.mark.parametrize('package, executable, banner', [
