@@ -70,5 +70,8 @@ colcon: $(STAMP)
 	  build --base-paths ros_ws/src --build-base $$d/build --install-base $$d/install && \
 	  echo "installed into $$d/install"
 
+# Also removes kernels Numba cached beside the sources before reff_reward.kernel_cache (unused
+# now); the keyed cache itself is in ~/.cache/reff/numba (see the README's Development).
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
+	find ros_ws/src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete

@@ -4,11 +4,19 @@ reff_sim: a PyBullet simulator of the paper's Point-robot tasks, and their Gymna
 Importing the package registers nine ids, ``reff/Navigation0-v0`` to
 ``reff/Fading2-v0`` (tasks navigation, building, fading; levels 0, 1, 2), each
 limited to 1000 steps.
+
+Numba's cache for the simulator's kernels (:mod:`reff_sim.lidar`) is keyed, like
+reff_reward's, to the sources of both packages (:mod:`reff_reward.kernel_cache`); it is
+configured here before any of them is imported.
 """
 
 import gymnasium
 
+from reff_reward import kernel_cache
 from reff_sim.tasks import LEVELS, TASKS
+
+KERNEL_CACHE_DIR = kernel_cache.configure()
+"""Where Numba caches the compiled kernels of this tree (set when reff_reward was imported)."""
 
 ENV_IDS = []
 for _task in TASKS:
