@@ -120,7 +120,6 @@ def listen(context: object) -> tuple[Probe, dict]:
     probe = Probe(context, 'soak_probe')
     streams = {
         'records': probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP),
-        'commands': probe.listen(TwistStamped, 'cmd_vel', qos.LOCKSTEP),
         'diagnostics': probe.listen(DiagnosticArray, '/diagnostics', qos.RELIABLE),
     }
     return probe, streams
@@ -162,28 +161,28 @@ def replay_in_process(records: list[dict]) -> list[dict]:
     return expected
 
 
-def check_answers(records: list, commands: list) -> tuple[int, int]:
-    """Every non-final observation answered exactly once, no final one; return the counts."""
-    decoded = {time_to_ns(m.header.stamp): read_record(m) for m in records}
-    answered = [time_to_ns(c.header.stamp) for c in commands]
-    counts = dict.fromkeys(decoded, 0)
-    missed = [s for s in answered if s not in counts]
-    assert not missed, f'commands for {len(missed)} observations the probe never heard'
-    for stamp in answered:
-        counts[stamp] += 1
-    final = {s for s, r in decoded.items() if r['terminated'] or r['truncated']}
-    newest = max(decoded)
-    # The probe may match the policy's publisher after its history of 100 has moved on.
-    heard_from = min(answered)
-    assert sum(s < heard_from for s in decoded) < 200
-    for stamp, count in counts.items():
-        if stamp < heard_from:
-            continue
-        expected = 0 if stamp in final else 1
-        if stamp == newest and count == 0:
-            continue  # its command may be in flight as the run stops
-        assert count == expected, (stamp, count, decoded[stamp])
-    return len(decoded), len(final)
+def check_complete(records: list[dict]) -> tuple[int, int]:
+    """Assert the probe heard every record, in order; return (observations, episode ends)."""
+    for before, after in zip(records, records[1:]):
+        if before['terminated'] or before['truncated']:
+            assert after['episode_start'] and after['episode'] == before['episode'] + 1
+        else:
+            assert (after['episode'], after['step']) == (before['episode'], before['step'] + 1)
+    return len(records), sum(r['terminated'] or r['truncated'] for r in records)
+
+
+def check_answered_once(diagnostics: list) -> dict:
+    """Every observation answered exactly once, by the simulator's own count; return it.
+
+    The gate applies one command per pending observation and counts every other: so
+    one command per step, none dropped (no second answer, none for a final observation)
+    and no stall (no observation left unanswered) is exactly the claim.
+    """
+    sim = latest_status(diagnostics, 'sim_node: commands')
+    assert sim['stalls'] == '0' and int(sim['commands']) == int(sim['steps']), sim
+    policy = latest_status(diagnostics, 'policy_node: observations')
+    assert (policy['resent'], policy['refused']) == ('0', '0'), policy
+    return sim
 
 
 @pytest.fixture(scope='module')
@@ -214,8 +213,8 @@ def run_stack(checkpoint: Path, steps: int, disturb: object = None) -> dict:
             rate = (len(records) - first) / seconds
             # Let every node's 1 Hz diagnostics report the end state.
             spin_until(executor, lambda: False, 2.5)
-            result = {'records': list(records), 'commands': list(streams['commands']),
-                      'diagnostics': list(streams['diagnostics']), 'rate': rate, 'spy': spy}
+            result = {'records': list(records), 'diagnostics': list(streams['diagnostics']),
+                      'rate': rate, 'spy': spy}
             executor.shutdown()
     finally:
         output = run.stop()
@@ -231,10 +230,11 @@ def undisturbed(fixed_policy: Path) -> dict:
 
 def test_soak_every_observation_answered_once_and_records_match_the_env(undisturbed):
     records = [read_record(m) for m in undisturbed['records']]
-    observations, finals = check_answers(undisturbed['records'], undisturbed['commands'])
-    sim = latest_status(undisturbed['diagnostics'], 'sim_node: commands')
-    assert sim['stalls'] == '0' and sim['dropped'] == '0', sim
-    assert int(sim['commands']) == int(sim['steps']) >= SOAK_STEPS - 1
+    observations, finals = check_complete(records)
+    sim = check_answered_once(undisturbed['diagnostics'])
+    assert sim['dropped'] == '0' and int(sim['steps']) >= SOAK_STEPS - 1, sim
+    policy = latest_status(undisturbed['diagnostics'], 'policy_node: observations')
+    assert policy['dropped'] == '0', policy
     reward = latest_status(undisturbed['diagnostics'], 'reward_node: inputs')
     assert (reward['dropped'], reward['invalid'], reward['foreign']) == ('0', '0', '0'), reward
     assert int(reward['processed']) >= SOAK_STEPS
@@ -326,9 +326,8 @@ def test_chaos_a_stranger_changes_nothing_and_every_foreign_message_is_counted(
     keys = [k for k in reference[0] if k != 'session']
     for k, (got, want) in enumerate(zip(records, reference)):
         assert {key: got[key] for key in keys} == {key: want[key] for key in keys}, f'record {k}'
-    # The policy's commands name the robot's frame; the stranger's name none.
-    check_answers(own, [c for c in disturbed['commands'] if c.header.frame_id])
-    sim = latest_status(disturbed['diagnostics'], 'sim_node: commands')
+    check_complete(records)
+    sim = check_answered_once(disturbed['diagnostics'])
     assert int(sim['dropped']) == stranger.sent['commands'] == 6, sim
     assert (sim.get('dropped: stale stamp'), sim.get('dropped: future stamp'),
             sim.get('dropped: another session')) == ('2', '2', '2'), sim
