@@ -20,10 +20,13 @@ def test_moving_toward_the_goal_earns_positive_r_int():
     near[0, 1, 4:6] = [0.60, 0.58]
     start = reward.reset(far)
     step = reward.step(near, extrinsic=np.array([0.1]))
-    expected = start.resistance[0] - step.metrics.resistance[0]
-    assert expected > 0
-    assert step.intrinsic[0] == pytest.approx(expected)
-    assert step.total[0] == pytest.approx(0.1 + 10.0 * expected)
+    # Only the goal is lit: its bins merge into one node of vicinity max(bins), joined to
+    # the agent by one edge of that weight, so R_eff = 1 / vicinity (1 / conductance).
+    assert start.resistance[0] == pytest.approx(1 / 0.40, rel=1e-12)
+    assert step.metrics.resistance[0] == pytest.approx(1 / 0.60, rel=1e-12)
+    expected = 1 / 0.40 - 1 / 0.60  # r_int = -(R(t+1) - R(t)) = 0.8333...
+    assert step.intrinsic[0] == pytest.approx(expected, rel=1e-12)
+    assert step.total[0] == pytest.approx(0.1 + 10.0 * expected, rel=1e-12)
 
 
 def test_losing_and_recovering_the_goal():
