@@ -1,6 +1,7 @@
 """PPO: analytic checks of its maths, checkpoints, and a short run that repeats exactly."""
 
 import csv
+import json
 import math
 
 import numpy as np
@@ -153,16 +154,76 @@ def test_evaluation_protocol_on_a_short_run(tmp_path):
     trainer.run()
     checkpoint = trainer.folder / 'final.pt'
     records = evaluate_checkpoint(checkpoint, episodes=3, parallel=2, max_steps=60)
-    assert len(records['success']) == 3
-    assert all(t == 60 or s for t, s in zip(records['timesteps'], records['success']))
+    # Two updates from scratch do not reach a fading1 goal in 60 steps: every episode fails
+    # and counts as the step limit. The goal fades over 150 steps, so it is on the LiDAR at
+    # every one of the 60 steps of each episode: 180 (V, R_eff) pairs.
+    assert records['success'] == [False, False, False]
+    assert records['timesteps'] == [60, 60, 60]
+    assert records['visibility'] == [1.0, 1.0, 1.0]
+    assert len(records['value']) == len(records['resistance']) == 180
+    assert all(math.isfinite(r) for r in records['resistance'])
     figures = summarise(records)
-    assert 0.0 <= figures['success_rate'] <= 100.0
-    assert 0.0 <= figures['goal_visibility'] <= 100.0
-    assert loss_plateau(trainer.folder / 'metrics.csv') in range(1, 3)
+    assert figures['episodes'] == 3 and figures['success_rate'] == 0.0
+    assert figures['timesteps_median'] == figures['timesteps_p25'] == 60.0
+    assert figures['goal_visibility'] == 100.0
+    assert figures['normalised_reward_median'] == float(np.median(records['normalised_reward']))
+    # The value loss of the two updates differs by far more than 10% of the last one, so it
+    # settles only from update 2 on.
+    rows = list(csv.DictReader(open(trainer.folder / 'metrics.csv')))
+    losses = [float(r['value_loss']) for r in rows]
+    assert len(losses) == 2 and abs(losses[0] - losses[1]) > 0.1 * abs(losses[1])
+    assert loss_plateau(trainer.folder / 'metrics.csv') == 2
     output = tmp_path / 'report'
     assert main(['--run', f'reff={checkpoint}', '--episodes', '2', '--output', str(output)]) == 0
-    assert (output / 'evaluation.json').is_file() and (output / 'success.png').is_file()
-    assert '| reff | 1 | 2 |' in (output / 'evaluation.md').read_text()
+    written = json.loads((output / 'evaluation.json').read_text())
+    assert list(written) == ['reff']
+    assert written['reff']['checkpoints'] == 1 and written['reff']['episodes'] == 2
+    assert written['reff']['success_rate'] == 0.0 and written['reff']['loss_plateau'] == [2]
+    assert written['reff']['timesteps_median'] == 1000.0  # main's 1000-step limit
+    assert (output / 'success.png').stat().st_size > 1000
+    assert '| reff | 1 | 2 | 0.0 | 1000 (1000; 1000) |' in (output / 'evaluation.md').read_text()
+
+
+def test_summarise_gives_the_protocols_figures_exactly():
+    from reff_policy.evaluate import summarise
+
+    records = {'success': [True, False, True, False], 'timesteps': [100, 1000, 300, 1000],
+               'normalised_reward': [0.1, -0.2, 0.3, 0.0],
+               'visibility': [1.0, 0.5, 0.75, 0.25],
+               'value': [1.0, 2.0, 3.0, 4.0], 'resistance': [4.0, 3.0, 2.0, 1.0]}
+    figures = summarise(records)
+    assert figures['episodes'] == 4 and figures['success_rate'] == 50.0
+    # numpy's linear percentiles of 100, 300, 1000, 1000.
+    assert (figures['timesteps_p25'], figures['timesteps_median'],
+            figures['timesteps_p75']) == (250.0, 650.0, 1000.0)
+    assert figures['normalised_reward_median'] == pytest.approx(0.05)
+    assert figures['normalised_reward_p25'] == pytest.approx(-0.05)
+    assert figures['normalised_reward_p75'] == pytest.approx(0.15)
+    assert figures['goal_visibility'] == 62.5
+    # V rises exactly as R_eff falls: Spearman +1 with -R_eff.
+    assert figures['spearman_value_vs_minus_reff'] == pytest.approx(1.0)
+    few = dict(records, value=[1.0, 2.0], resistance=[2.0, 1.0])
+    assert math.isnan(summarise(few)['spearman_value_vs_minus_reff'])
+
+
+def test_loss_plateau_is_the_update_after_the_last_one_off_the_final_level(tmp_path):
+    from reff_policy.evaluate import loss_plateau
+
+    def plateau(losses):
+        path = tmp_path / 'metrics.csv'
+        with open(path, 'w', newline='') as stream:
+            writer = csv.writer(stream)
+            writer.writerow(['update', 'value_loss'])
+            writer.writerows((k + 1, loss) for k, loss in enumerate(losses))
+        return loss_plateau(path)
+
+    # Final level: the median of the last 10% (here the last update, 1.0). Updates 1-3 are
+    # more than 10% away; from update 4 on every loss stays within 10%.
+    assert plateau([10.0, 5.0, 2.0, 1.05, 0.98, 1.0, 1.02, 0.99, 1.01, 1.0]) == 4
+    assert plateau([1.0, 1.05, 0.95, 1.0]) == 1  # within 10% from the start
+    assert plateau([1.0, 1.0, 3.0, 1.0]) == 4  # a late excursion moves it
+    assert plateau([1.0]) is None  # one update is no curve
+    assert loss_plateau(tmp_path / 'missing.csv') is None
 
 
 def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
