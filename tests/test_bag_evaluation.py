@@ -6,6 +6,8 @@ import shutil
 
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
 
 from conftest import REPO
 from reff_bags import bag_evaluation
@@ -14,16 +16,51 @@ from reff_bags.bag_evaluation import bands, evaluate_bag, write_report
 SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'
 
 
+def recorded_steps(bag):
+    """Return the step records and reff/reward r_int of a bag by episode (read with rosbags)."""
+    records, r_int = {}, {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for connection, _, raw in reader.messages():
+            if connection.topic not in ('/reff/step', '/reff/reward'):
+                continue
+            message = reader.deserialize(raw, connection.msgtype)
+            stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+            if connection.topic == '/reff/step':
+                records[stamp] = {v.key: v.value for v in message.status[0].values}
+            else:
+                r_int[stamp] = message.vector.y
+    episodes = {}
+    for stamp in sorted(records):
+        record = records[stamp]
+        episodes.setdefault(int(record['episode']), []).append(
+            (float(record['goal_distance']), r_int[stamp], record['goal_visible'] == 'True'))
+    return episodes
+
+
 def test_sample_bag_episodes_and_protocol_figures(tmp_path):
     report, series = evaluate_bag(SAMPLE_BAG)
     assert report.source == 'stack' and report.values == 'recorded'
-    complete = [e for e in report.episodes if e.complete]
-    assert len(complete) == 2 and all(e.success for e in complete)
+    # The README's sample: two complete episodes of 95 and 69 steps, and the 7 steps of a
+    # third that the recording stopped in.
+    assert [(e.episode, e.steps, e.complete, e.success) for e in report.episodes] == [
+        (0, 95, True, True), (1, 69, True, True), (2, 7, False, False)]
     assert report.overall['success_percent'] == 100.0
-    assert report.overall['timesteps']['median'] == np.median([e.steps for e in complete])
-    assert 0.0 <= report.overall['goal_visible_percent'] <= 100.0
-    ratio = report.overall['negative_r_int_closer_ratio']
-    assert ratio == report.overall['negative_r_int_closer'] / report.overall['steps']
+    # Timesteps over the complete episodes, numpy's linear percentiles of 69 and 95.
+    assert report.overall['timesteps'] == {'median': 82.0, 'p25': 75.5, 'p75': 88.5}
+    assert report.overall['steps'] == 95 + 69 + 7
+    # Table 4 counted independently from the records and rewards (read with rosbags): a
+    # step t >= 1 where r_int < 0 although the goal distance fell from t - 1.
+    episodes = recorded_steps(SAMPLE_BAG)
+    assert [len(steps) for steps in episodes.values()] == [96, 70, 8]  # with each start
+    negative_closer = [sum(1 for (before, _, _), (after, r_int, _) in zip(steps, steps[1:])
+                           if after < before and r_int < 0) for steps in episodes.values()]
+    assert negative_closer == [e.negative_r_int_closer for e in report.episodes] == [40, 31, 3]
+    assert report.overall['negative_r_int_closer'] == 74
+    assert report.overall['negative_r_int_closer_ratio'] == 74 / 171
+    # Every record of the sample says the goal is visible: 100%, per episode and overall.
+    assert all(seen for steps in episodes.values() for _, _, seen in steps)
+    assert [e.goal_visible_percent for e in report.episodes] == [100.0, 100.0, 100.0]
+    assert report.overall['goal_visible_percent'] == 100.0
     for summary, values in zip(report.episodes, series):
         assert values['cumulative_r_int'].size == summary.steps
         assert np.isfinite(values['cumulative_r_int']).all()
