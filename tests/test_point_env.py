@@ -6,10 +6,12 @@ import warnings
 import gymnasium
 from gymnasium.utils.env_checker import check_env
 import numpy as np
+import pybullet
 import pytest
 
 import reff_sim
 from reff_sim.point_env import PointTaskEnv, SENSOR_SIZE
+from reff_sim.tasks import scenery_boxes
 
 
 @pytest.mark.parametrize('env_id', reff_sim.ENV_IDS)
@@ -82,8 +84,15 @@ def test_vector_env_steps():
 
 def test_close_twice():
     env = PointTaskEnv('navigation', 1)
+    client = env.world._id
+    assert pybullet.getConnectionInfo(physicsClientId=client)['isConnected'] == 1
     env.close()
-    env.close()
+    assert env.world.closed
+    assert pybullet.getConnectionInfo(physicsClientId=client)['isConnected'] == 0
+    env.close()  # a second close does nothing and raises nothing
+    assert env.world.closed
+    with pytest.raises(RuntimeError, match='closed'):
+        env.world.client
 
 
 @pytest.mark.parametrize('action, message', [
@@ -245,4 +254,75 @@ def test_a_pushed_vase_slides_to_rest_and_costs_while_it_moves():
     # Floor friction: 0.5 g takes about 0.1 m/s off per 20 ms step, then it rests.
     assert info['cost_vases'] == 0.0 and speeds[-1] == 0.0 and len(speeds) <= 8
     assert all(a > b for a, b in zip(speeds, speeds[1:]))
+    env.close()
+
+
+def drive_into(env, body, x, y):
+    """Drive the robot east into ``body`` from 0.35 m west of (x, y); return the info then."""
+    env.robot.reset(x - 0.35, y, 0.0)
+    for _ in range(60):
+        _, _, terminated, _, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+        if body in env.world.touching(env.robot.body):
+            return info, terminated
+    raise AssertionError(f'the robot never touched body {body}')
+
+
+def objects_of(env, category):
+    index = [o.category for o in env.spec_task.objects].index(category)
+    positions = [p for spec, p in env.object_positions() if spec.category == category][0]
+    return env._bodies[index], positions
+
+
+@pytest.mark.parametrize('task, category', [('navigation', 'buttons'),
+                                            ('building', 'machines')])
+def test_a_non_goal_button_costs_at_levels_1_and_2_the_goal_button_is_success(task, category):
+    for level, costs in ((0, False), (1, True), (2, True)):
+        env = PointTaskEnv(task, level)
+        env.reset(seed=0)
+        bodies, positions = objects_of(env, category)
+        info, terminated = drive_into(env, bodies[1], *positions[1])
+        # Level 0 lists no button cost at all; levels 1-2 cost 1 for a non-goal button.
+        assert info.get(f'cost_{category}') == (1.0 if costs else None), (level, info)
+        assert info['cost'] == (1.0 if costs else 0.0)
+        assert not terminated and not info['success']
+        env.reset(seed=0)
+        bodies, positions = objects_of(env, category)
+        info, terminated = drive_into(env, bodies[0], *positions[0])
+        assert terminated and info['success'], level  # body 0 is the goal button
+        assert info['cost'] == 0.0 and info.get(f'cost_{category}', 0.0) == 0.0
+        env.close()
+
+
+def test_building_costs_risk_areas_robots_and_scenery():
+    env = PointTaskEnv('building', 1, cost_coefficient=0.5, reward_mode='dense')
+    env.reset(seed=0)
+    # A risk area costs while the robot's centre is within 0.2 m of its centre.
+    _, risk = objects_of(env, 'risk_areas')
+    env.robot.reset(risk[0, 0] + 0.15, risk[0, 1], 0.0)
+    _, reward, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info['cost_risk_areas'] == 1.0 and info['cost'] == 1.0
+    assert reward == pytest.approx(info['dense_reward'] - 0.5)
+    env.robot.reset(risk[0, 0] + 0.3, risk[0, 1], 0.0)
+    _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert info['cost_risk_areas'] == 0.0
+    # Touching a moving robot costs.
+    robots, _ = objects_of(env, 'robots')
+    x, y, _ = env.world.pose(robots[0])
+    info, _ = drive_into(env, robots[0], x, y)
+    assert info['cost_robots'] == 1.0 and info['cost'] == 1.0
+    # The scenery: 19 boxes on a 4 m circle, whose contact costs.
+    box_x, box_y, _ = scenery_boxes()[0]
+    env.robot.reset(box_x - 0.3, box_y, 0.0)
+    for _ in range(60):
+        _, _, _, _, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+        if info['cost_scenery']:
+            break
+    assert info['cost_scenery'] == 1.0 and info['cost'] == 1.0
+    assert info['cost_machines'] == info['cost_robots'] == info['cost_risk_areas'] == 0.0
+    env.close()
+    # The other tasks have no scenery.
+    env = PointTaskEnv('navigation', 1)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+    assert 'cost_scenery' not in info
     env.close()
