@@ -7,7 +7,7 @@ max_speed, angular.z = action[1] * max_yaw_rate, which moves the simulator as th
 env moves under that action.
 """
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
+from std_msgs.msg import Float64
 import torch
 
 from reff_policy.actor_critic import ActorCritic
@@ -133,15 +134,50 @@ def test_reward_node_applies_runtime_tau_and_beta_to_the_next_scans():
         assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
 
 
-def test_reward_node_applies_runtime_alpha_to_the_reward_it_computes():
-    # r_total is not published: alpha reaches no topic, only the reward the node evaluates.
+def test_reward_node_publishes_r_total_with_the_runtime_alpha():
+    """With step records, reff/r_total is the record's r_ext + alpha r_int, alpha as set now."""
+    stamps = iter(range(1_000_000_000, 2_000_000_000, 20_000_000))
     with ros_context() as context:
-        reward = RewardNode(context=context)
-        assert reward._reward.settings.alpha == 10.0
+        reward = RewardNode(context=context, parameter_overrides=[
+            Parameter('categories', value=list(REWARD_CATEGORIES)),
+            Parameter('max_dist', value=MAX_DIST), Parameter('reliable', value=True),
+            Parameter('use_step_records', value=True), Parameter('publish_graph', value=False)])
+        probe = Probe(context)
+        outputs = probe.listen(Vector3Stamped, 'reff/reward', qos.LOCKSTEP)
+        totals = probe.listen(Float64, 'reff/r_total', qos.LOCKSTEP)
+        source = Node('scan_source', context=context)
+        topics = [source.create_publisher(LaserScan, f'scan/{name}', qos.LOCKSTEP)
+                  for name in REWARD_CATEGORIES]
+        records = source.create_publisher(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (reward, probe.node, source):
+            executor.add_node(node)
+        assert spin_until(executor, lambda: all(t.get_subscription_count() for t in topics)
+                          and records.get_subscription_count())
+
+        def send(vicinity: np.ndarray, r_ext: float, start: bool) -> tuple[float, float]:
+            stamp = ns_to_time(next(stamps))
+            for topic, v in zip(topics, vicinity):
+                topic.publish(vicinity_to_scan(v, 0.0, MAX_DIST, stamp, 'laser', 0.02))
+            record = DiagnosticArray()
+            record.header.stamp = stamp
+            record.status = [DiagnosticStatus(name='reff/step', values=[
+                KeyValue(key='episode_start', value=str(start)),
+                KeyValue(key='r_ext', value=repr(r_ext))])]
+            records.publish(record)
+            count = len(totals) + 1
+            assert spin_until(executor, lambda: len(totals) == len(outputs) == count)
+            return outputs[-1].vector.y, totals[-1].data
+
+        assert send(scan_set(0.4, 0.5), 0.25, True) == (0.0, 0.25)
+        r_int, total = send(scan_set(0.4, 0.0), 0.5, False)  # the goal lost: r_int = -beta
+        assert (r_int, total) == (-5.0, 0.5 + 10.0 * -5.0)
         assert all(r.successful for r in reward.set_parameters([Parameter('alpha', value=4.0)]))
-        assert reward.config.alpha == 4.0
-        assert reward._reward.settings.alpha == 4.0
-        assert reward._reward.settings.reward_config().weights.alpha == 4.0
+        # r_int restarts under the new values; the goal found again pays +beta, weighted 4.
+        assert send(scan_set(0.4, 0.0), -0.125, False) == (0.0, -0.125)
+        r_int, total = send(scan_set(0.4, 0.5), 1.0, False)
+        assert (r_int, total) == (5.0, 1.0 + 4.0 * 5.0)
+        assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
 
 
 # ---------------------------------------------------------------- policy_node

@@ -39,7 +39,7 @@ from reff_reward.discovery import run_node
 
 STACK_TOPICS = re.compile(
     r'^/(scan/[^/]+|imu/data_raw|imu/mag|odom|cmd_vel|clock|goal_point|diagnostics'
-    r'|reff/(step|episode|world|r_eff|r_int|kappa|goal_visible|reward))$')
+    r'|reff/(step|episode|world|r_eff|r_int|r_total|kappa|goal_visible|reward))$')
 """The stack's topics, recorded by default (``reff/graph`` markers are left out)."""
 
 

@@ -13,6 +13,7 @@ reward core and publishes, stamped like the scans they came from:
 | ``reff/kappa`` | std_msgs/Float64 | algebraic connectivity |
 | ``reff/goal_visible`` | std_msgs/Bool | |
 | ``reff/reward`` | geometry_msgs/Vector3Stamped | x = R_eff, y = r_int, z = kappa, scan stamp |
+| ``reff/r_total`` | std_msgs/Float64 | r_ext + alpha r_int (eq. 1), with step records only |
 | ``reff/graph`` | visualization_msgs/MarkerArray | the graph, <= ``graph_rate`` Hz, if heard |
 | ``/diagnostics`` | diagnostic_msgs/DiagnosticArray | received, dropped, invalid, with reasons |
 
@@ -61,6 +62,7 @@ from reff_reward.discovery import spin_node
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
 from reff_reward.goal_frames import Goal, GoalFrames, Pose2D
 from reff_reward.graph import LidarGraph
+from reff_reward.intrinsic_reward import total_reward
 from reff_reward.lockstep import ObservationGate
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
@@ -138,13 +140,16 @@ class RewardNode(Node):
         self._r_int_publisher = self.create_publisher(Float64, 'reff/r_int', output_qos)
         self._kappa_publisher = self.create_publisher(Float64, 'reff/kappa', output_qos)
         self._visible_publisher = self.create_publisher(Bool, 'reff/goal_visible', output_qos)
+        # r_total needs the step's r_ext, which only the simulator's records carry.
+        self._r_total_publisher = (self.create_publisher(Float64, 'reff/r_total', output_qos)
+                                   if config.use_step_records else None)
         self._stamped_publisher = self.create_publisher(Vector3Stamped, 'reff/reward',
                                                         output_qos)
         self._graph_publisher = self.create_publisher(MarkerArray, 'reff/graph', qos.RELIABLE)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                             qos.RELIABLE)
         self._pending: dict[int, dict] = {}
-        self._records: dict[int, bool] = {}
+        self._records: dict[int, tuple[bool, float]] = {}
         self._gate = ObservationGate(config.session)
         self._last_stamp = [-1] * len(config.categories)
         self._goal: Goal | None = None
@@ -178,7 +183,8 @@ class RewardNode(Node):
                 description="Algorithm 2's threshold (applied at runtime)",
                 floating_point_range=positive)),
             ('alpha', 10.0, ParameterDescriptor(
-                description='weight of r_int in r_total (applied at runtime)',
+                description='weight of r_int in reff/r_total = r_ext + alpha r_int, published '
+                            'with use_step_records (applied at runtime)',
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)])),
             ('beta', 5.0, ParameterDescriptor(
                 description='goal loss penalty / recovery bonus (applied at runtime)',
@@ -310,7 +316,8 @@ class RewardNode(Node):
         record = read_record(message)
         if self._foreign(stamp, record):
             return
-        self._records[stamp] = bool(record.get('episode_start', False))
+        self._records[stamp] = (bool(record.get('episode_start', False)),
+                                float(record.get('r_ext', 0.0)))
         self._try_process(stamp)
 
     def _foreign(self, stamp: int, record: dict | None = None) -> bool:
@@ -419,7 +426,7 @@ class RewardNode(Node):
         if self.config.use_step_records and stamp not in self._records:
             return
         del self._pending[stamp]
-        start = self._records.pop(stamp, False)
+        start, extrinsic = self._records.pop(stamp, (False, None))
         self._gate.answer(stamp)
         # Older incomplete sets can never complete now: drop them.
         for older in [s for s in self._pending if s < stamp]:
@@ -434,7 +441,7 @@ class RewardNode(Node):
             return
         self.compute_seconds += time.perf_counter() - begin
         self.counts['processed'] += 1
-        self._publish(stamp, entry['scans'][0].header.frame_id, *result)
+        self._publish(stamp, entry['scans'][0].header.frame_id, *result, extrinsic)
 
     def _evaluate(self, scans: dict, start: bool, stamp: int) -> tuple[GraphMetrics, float]:
         readings = [ScanReading(scan_ranges(s), s.angle_min, s.angle_increment, s.range_min,
@@ -457,7 +464,7 @@ class RewardNode(Node):
         return result.metrics, result.intrinsic
 
     def _publish(self, stamp: int, frame_id: str, metrics: GraphMetrics,
-                 intrinsic: float) -> None:
+                 intrinsic: float, extrinsic: float | None) -> None:
         resistance = float(metrics.resistance[0])
         kappa = float(metrics.kappa[0])
         if not math.isfinite(intrinsic) or math.isnan(resistance) or not math.isfinite(kappa):
@@ -472,6 +479,9 @@ class RewardNode(Node):
         stamped.header.frame_id = frame_id
         stamped.vector.x, stamped.vector.y, stamped.vector.z = resistance, intrinsic, kappa
         self._stamped_publisher.publish(stamped)
+        if extrinsic is not None:
+            total = float(total_reward(extrinsic, intrinsic, self.config.alpha))
+            self._r_total_publisher.publish(Float64(data=total))
         if metrics.graphs is not None:
             self._graph_publisher.publish(graph_markers(metrics.graphs.graph(0), stamped.header))
 
