@@ -167,8 +167,6 @@ def test_topic_every_and_limit_options(tmp_path, capsys):
     assert 'no LaserScan messages found' in capsys.readouterr().err
 
 
-@pytest.mark.xfail(strict=True, reason='scan_trace without --topic traces the scans of every '
-                   'LaserScan topic, not the first one its help promises')
 def test_without_topic_the_first_laser_scan_topic_is_traced(tmp_path, capsys):
     bag = tmp_path / 'two.mcap'
     write_scans(bag, [FREE] * 5, others={'/scan2': [[1.0] * 20] * 3})

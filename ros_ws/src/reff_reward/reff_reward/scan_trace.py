@@ -163,7 +163,10 @@ def _file_records(path: Path, losses: list[ChunkLoss]) -> Iterator[Schema | Chan
 
 def read_scans(bag: Path, topic: str | None = None, losses: list[ChunkLoss] | None = None
                ) -> Iterator[tuple[str, RecordedScan]]:
-    """Yield ``(topic, scan)`` for each LaserScan in the bag, on ``topic`` or on all.
+    """Yield ``(topic, scan)`` for each LaserScan on ``topic``, or on the bag's first one.
+
+    Without ``topic``, the topic of the first LaserScan message is traced: scans of
+    two sensors interleaved would make one trace of neither.
 
     Damaged chunks are skipped, and added to ``losses`` when it is given.
     """
@@ -184,7 +187,9 @@ def read_scans(bag: Path, topic: str | None = None, losses: list[ChunkLoss] | No
             schema = schemas.get(channel.schema_id) if channel is not None else None
             if schema is None or schema.name != LASER_SCAN:
                 continue
-            if topic is not None and channel.topic != topic:
+            if topic is None:
+                topic = channel.topic
+            if channel.topic != topic:
                 continue
             if channel.id not in decoders:
                 decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
