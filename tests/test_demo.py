@@ -2,9 +2,13 @@
 
 import json
 import os
+from pathlib import Path
+import re
 import subprocess
 import sys
 
+from matplotlib.image import imread
+import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
@@ -12,24 +16,106 @@ from conftest import REPO
 from ros_helpers import fresh_domain
 
 
+def run_demo(*options: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, '-m', 'reff_policy.demo', *options], cwd=REPO, capture_output=True,
+        text=True, timeout=300,
+        env=dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(fresh_domain())))
+
+
+def stamp_of(message: object) -> int:
+    return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+
+
+def read_run(bag: Path) -> tuple[dict[int, dict], list[dict], list[int], set[str]]:
+    """Return the bag's step records by stamp, episode records, cmd_vel stamps and topics."""
+    records, episodes, commands = {}, [], []
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        topics = {c.topic for c in reader.connections}
+        wanted = [c for c in reader.connections
+                  if c.topic in ('/reff/step', '/reff/episode', '/cmd_vel')]
+        for connection, _, raw in reader.messages(connections=wanted):
+            message = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == '/cmd_vel':
+                commands.append(stamp_of(message))
+                continue
+            values = {v.key: v.value for v in message.status[0].values}
+            if connection.topic == '/reff/step':
+                records[stamp_of(message)] = values
+            else:
+                episodes.append(values)
+    return records, episodes, commands, topics
+
+
+def drawn(path: Path) -> int:
+    """Return how many distinct colours a PNG figure has (a blank one has one or two)."""
+    image = imread(path)
+    assert image.ndim == 3 and min(image.shape[:2]) >= 200, (path, image.shape)
+    return len(np.unique(image.reshape(-1, image.shape[2]), axis=0))
+
+
 def test_demo_runs_one_short_episode_end_to_end(tmp_path):
     bag, output = tmp_path / 'bag', tmp_path / 'out'
-    result = subprocess.run(
-        [sys.executable, '-m', 'reff_policy.demo', '--episodes', '1', '--max-episode-steps',
-         '40', '--bag', str(bag), '--output', str(output), '--graphs', '2'],
-        cwd=REPO, capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(fresh_domain())))
+    result = run_demo('--episodes', '1', '--max-episode-steps', '40', '--bag', str(bag),
+                      '--output', str(output), '--graphs', '2')
     assert result.returncode == 0, result.stdout + result.stderr
     for step in ('[1/4]', '[2/4]', '[3/4]', '[4/4]'):
         assert step in result.stdout
-    assert 'episode 0 ' in result.stdout and '| episodes (complete) |' in result.stdout
+    assert ('[3/4] stopped: sim_node (0), reward_node (0), policy_node (0), recorder_node (0)'
+            in result.stdout), result.stdout
+    # What the demo saw live: episode 0's outcome, steps, return and cost.
+    seen = re.search(r'episode 0 (reached the goal|did not reach the goal) in (\d+) steps '
+                     r'\(return ([-+]\d+\.\d\d), cost (\d+)\)', result.stdout)
+    assert seen, result.stdout
+    success, steps = seen.group(1) == 'reached the goal', int(seen.group(2))
+    assert steps == 40 or (success and steps < 40)
+    # The offline evaluation of the bag says the same of episode 0.
     report = json.loads((output / 'report.json').read_text())
     first = report['episodes'][0]
-    assert first['complete'] and first['steps'] <= 40
+    assert (first['episode'], first['complete'], first['success'], first['steps']) == (
+        0, True, success, steps)
+    assert f'{first["return_ext"]:+.2f}' == seen.group(3)
     assert report['overall']['complete_episodes'] >= 1
+    assert '| episodes (complete) |' in result.stdout
+    # The bag holds episode 0 whole: its steps 0..N, its episode record, and in lockstep one
+    # TwistStamped per non-final observation, stamped with that observation's stamp.
+    records, episodes, commands, topics = read_run(bag)
+    episode0 = sorted(s for s, r in records.items() if r['episode'] == '0')
+    assert [int(records[s]['step']) for s in episode0] == list(range(steps + 1))
+    assert records[episode0[0]]['episode_start'] == 'True'
+    assert records[episode0[-1]]['terminated' if success else 'truncated'] == 'True'
+    assert (episodes[0]['episode'], int(episodes[0]['steps']), episodes[0]['success']) == (
+        '0', steps, str(success))
+    assert f'{float(episodes[0]["return"]):+.2f}' == seen.group(3)
+    assert f'{float(episodes[0]["cost"]):.0f}' == seen.group(4)
+    assert len(commands) == len(set(commands)) and set(commands) <= set(records)
+    assert sorted(s for s in commands if s <= episode0[-1]) == episode0[:-1]
+    assert {'/reff/step', '/reff/reward', '/reff/world', '/scan/goal', '/cmd_vel'} <= topics
+    # The figures are drawn, not blank.
     for figure in ('world_episode_0.png', 'traces.png', 'cumulative_r_int.png',
                    'kappa_change.png', 'trajectories.png'):
-        assert (output / figure).stat().st_size > 10_000, figure
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        topics = {c.topic for c in reader.connections}
-    assert {'/reff/step', '/reff/reward', '/reff/world', '/scan/goal', '/cmd_vel'} <= topics
+        assert drawn(output / figure) > 20, figure
+    assert 'world_episode_0.png' in result.stdout  # listed among what was written
+
+
+def test_demo_timeout_stops_and_evaluates_what_was_recorded(tmp_path):
+    bag, output = tmp_path / 'bag', tmp_path / 'out'
+    result = run_demo('--episodes', '50', '--max-episode-steps', '40', '--bag', str(bag),
+                      '--output', str(output), '--timeout', '0')
+    assert result.returncode == 0, result.stdout + result.stderr
+    # Past the deadline at the first look, before any of the 50 episodes ended.
+    assert ('reff_demo: --timeout 0 s reached after 0 episode(s); evaluating what was '
+            'recorded') in result.stdout, result.stdout
+    assert ('[3/4] stopped: sim_node (0), reward_node (0), policy_node (0), recorder_node (0)'
+            in result.stdout), result.stdout
+    assert '[4/4] offline evaluation of the bag:' in result.stdout
+    # The report is of the bag as it was left: its episodes and their steps.
+    records, _, _, _ = read_run(bag)
+    report = json.loads((output / 'report.json').read_text())
+    assert records and report['damage'] is None
+    by_episode = {}
+    for stamp in sorted(records):
+        by_episode.setdefault(int(records[stamp]['episode']), []).append(records[stamp])
+    assert [e['episode'] for e in report['episodes']] == sorted(by_episode)
+    assert [e['steps'] for e in report['episodes']] == [
+        len(rows) - 1 for _, rows in sorted(by_episode.items())]
