@@ -9,6 +9,7 @@ import sys
 import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Twist, Vector3Stamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -20,10 +21,16 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
 
 from reff_reward import qos
+from reff_reward.conversions import read_record
+from reff_reward.lockstep import session_tag
 from reff_reward.reward_node import RewardNode
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 BIN = Path(sys.executable).parent
+
+
+def stamp(message: object) -> int:
+    return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
 
 
 def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
@@ -42,15 +49,35 @@ def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
             probe = Probe(context)
             rewards = probe.listen(Vector3Stamped, 'reff/reward', qos.RELIABLE)
             commands = probe.listen(Twist, 'cmd_vel', qos.RELIABLE)
+            records = probe.listen(DiagnosticArray, 'reff/step', qos.RELIABLE)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(probe.node)
             # Generous: a fresh clone compiles the kernels in all three processes first.
             assert spin_until(executor, lambda: len(rewards) >= 25 and len(commands) >= 25,
                               240.0), (len(rewards), len(commands))
-            assert all(not math.isnan(m.vector.y) for m in rewards)
-            stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in rewards]
-            assert stamps == sorted(stamps)
             probe.node.destroy_node()
+        steps = [read_record(m) for m in records]
+        record_stamps = [stamp(m) for m in records]
+        # One simulator session: every record names it and every stamp carries its tag.
+        sessions = {r['session'] for r in steps}
+        assert len(sessions) == 1, sessions
+        tag = session_tag(sessions.pop())
+        assert all(s % 1000 == tag for s in record_stamps)
+        # Simulated time: one 20 ms tick per step (a reset takes one too).
+        assert all((b - a) % 20_000_000 == 0 and b > a
+                   for a, b in zip(record_stamps, record_stamps[1:]))
+        # reward_node answers the simulator's observations, in order, each once.
+        reward_stamps = [stamp(m) for m in rewards]
+        assert reward_stamps == sorted(set(reward_stamps))
+        heard = [s for s in reward_stamps if s >= record_stamps[0]]
+        assert len(heard) >= 20 and set(heard) <= set(record_stamps)
+        for message in rewards:
+            r_eff, r_int, kappa = message.vector.x, message.vector.y, message.vector.z
+            assert math.isfinite(r_int) and math.isfinite(kappa) and kappa >= 0.0
+            assert r_eff > 0.0 and not math.isnan(r_eff)  # +inf while the goal is unseen
+        # The random policy's mean action, clipped to [-1, 1], scaled to m/s and rad/s.
+        assert all(abs(c.linear.x) <= 1.5 and abs(c.angular.z) <= 3.0 for c in commands)
+        assert len({(c.linear.x, c.angular.z) for c in commands}) > 1  # it reacts to them
     finally:
         stack.send_signal(signal.SIGINT)
         stack.wait(timeout=120)
@@ -99,18 +126,34 @@ def test_reward_node_on_the_real_recording(real_scans):
         goal_topic.publish(goal)
         assert spin_until(executor, lambda: reward._goal is not None, 5.0)
         period = 0.1  # the recording's 10 Hz
+        resent = 0
         for k, scan in enumerate(scans):
             due = time.monotonic() + period
             scan_topic.publish(scan)
+            # Best effort, as a LiDAR driver publishes: a scan lost on the way never reached
+            # the node (received stays put) and is sent again, as the next one would come.
+            while not spin_until(executor, lambda: reward.counts['received'] == k + 1, 2.0):
+                resent += 1
+                assert resent <= 20, f'scan {k}: {resent} scans lost on loopback'
+                scan_topic.publish(scan)
             # The first scans may compile kernels (a fresh clone): wait as long as needed.
             assert spin_until(executor, lambda: len(outputs) == k + 1, 60.0), f'scan {k}'
             while time.monotonic() < due:
                 executor.spin_once(timeout_sec=0.005)
         assert len(outputs) == len(scans) == 360
+        assert reward.counts['received'] == reward.counts['processed'] == 360
         assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
         assert reward.counts['invalid_readings'] == 13342
+        assert [stamp(m) for m in outputs] == [stamp(s) for s in scans]
         values = np.array([[m.vector.x, m.vector.y, m.vector.z] for m in outputs])
-        assert np.all(np.isfinite(values))
+        # The figures scan_trace prints for this recording (README) with the same goal.
+        resistance, intrinsic, kappa = values.T
+        assert round(float(resistance[0]), 4) == 0.8618 and intrinsic[0] == 0.0
+        assert round(float(kappa[0]), 4) == 1.1579
+        assert (round(float(np.median(resistance)), 4), round(float(resistance.min()), 4),
+                round(float(resistance.max()), 4)) == (0.8475, 0.7068, 1.0881)
+        assert round(float(intrinsic.sum()), 4) == 0.0064
+        assert round(float(np.median(kappa)), 4) == 1.2943
         for node in (reward, probe.node, player):
             node.destroy_node()
 
