@@ -2,7 +2,7 @@
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 import numpy as np
 import pytest
@@ -118,6 +118,16 @@ def fuzz_scans():
     }
 
 
+def deliver(executor, reward, topic, message) -> None:
+    """Publish ``message`` until the node received it (best effort may lose one)."""
+    received = reward.counts['received']
+    for _ in range(20):
+        topic.publish(message)
+        if spin_until(executor, lambda: reward.counts['received'] == received + 1, 2.0):
+            return
+    raise AssertionError('a scan was lost 20 times on loopback')
+
+
 def test_malformed_scans_never_crash_and_never_publish_nan():
     with ros_context() as context:
         reward = RewardNode(context=context, parameter_overrides=[
@@ -127,13 +137,15 @@ def test_malformed_scans_never_crash_and_never_publish_nan():
         r_int = probe.listen(Float64, 'reff/r_int', qos.RELIABLE)
         r_eff = probe.listen(Float64, 'reff/r_eff', qos.RELIABLE)
         kappa = probe.listen(Float64, 'reff/kappa', qos.RELIABLE)
+        diagnostics = probe.listen(DiagnosticArray, '/diagnostics', qos.RELIABLE)
         publisher = Node('fuzzer', context=context)
         topics = [publisher.create_publisher(LaserScan, f'scan/{c}', qos.SENSOR)
                   for c in ('obstacles', 'goal')]
         executor = SingleThreadedExecutor(context=context)
         for node in (reward, probe.node, publisher):
             executor.add_node(node)
-        spin_until(executor, lambda: all(t.get_subscription_count() for t in topics), 5.0)
+        assert spin_until(executor, lambda: all(t.get_subscription_count() for t in topics))
+        assert spin_until(executor, lambda: reward._r_int_publisher.get_subscription_count())
         cases = fuzz_scans()
         rng = np.random.default_rng(0)
         stamp = 1_000_000
@@ -144,27 +156,47 @@ def test_malformed_scans_never_crash_and_never_publish_nan():
             for k, topic in enumerate(topics):
                 # 'short' only on one category: beam counts differ across categories.
                 message = cases[name] if (name != 'short' or k == 0) else cases['good']
-                message.header.stamp = ns_to_time(max(stamp, 0))
-                topic.publish(message)
-            executor.spin_once(timeout_sec=0.01)
+                message.header.stamp = ns_to_time(stamp)
+                deliver(executor, reward, topic, message)
         # A good set, then one stamped earlier: the second is dropped as going backwards.
         for offset in (20_000_000, -10_000_000):
             for topic in topics:
                 message = cases['good']
                 message.header.stamp = ns_to_time(stamp + offset)
-                topic.publish(message)
-            executor.spin_once(timeout_sec=0.01)
-        spin_until(executor, lambda: False, 1.0)
-        assert reward.counts['received'] > 0
-        assert reward.counts['invalid'] > 0
-        reasons = ' '.join(reward.reasons)
-        for expected in ('empty ranges', 'more than', 'angle_increment',
-                         'differ in beam count', 'backwards'):
-            assert expected in reasons, reasons
-        assert r_int and all(not math.isnan(m.data) for m in r_int + r_eff + kappa)
+                deliver(executor, reward, topic, message)
+        # 48 sets of 2 scans, 6 of each case, then 2 more sets.
+        assert reward.counts['received'] == 100
+        # Per scan: 'empty', 'huge', 'zero_increment' and 'negative_increment' (32 beams 0.2 rad
+        # apart: more than a full circle) drop both scans of their set, the late set both;
+        # per set: 'short' reaches the core, which refuses the beam counts.
+        assert dict(reward.reasons) == {
+            'empty ranges': 12, '100000 beams, more than the 10000 allowed': 12,
+            'angle_increment 0.0 is not a non-zero finite number': 12,
+            '32 beams -0.20000000298023224 rad apart span more than a full circle': 12,
+            'scans of one stamp differ in beam count or angles': 6,
+            'stamp went backwards or repeated': 2}
+        assert reward.counts['invalid'] == 56 and reward.counts['dropped'] == 0
+        # 'nan', 'negative' and 'good' are used, 6 sets each, and the last good set: 19
+        # results. NaN and negative readings count as invalid readings: 32 beams, 2 scans,
+        # 12 sets.
+        assert reward.counts['processed'] == 19
+        assert reward.counts['invalid_readings'] == 32 * 2 * 12
+        assert spin_until(executor, lambda: len(r_int) == len(r_eff) == len(kappa) == 19)
+        assert all(not math.isnan(m.data) for m in r_int + r_eff + kappa)
         assert all(math.isfinite(m.data) for m in r_int + kappa)
-        # Well-formed scans with NaN or negative readings are used (readings -> 0).
-        assert reward.counts['invalid_readings'] > 0
+        # /diagnostics lists each count and each reason with its number.
+        expected = {'received': '100', 'processed': '19', 'invalid': '56', 'dropped': '0',
+                    'invalid_readings': '768', 'restarts': '0', 'reason: empty ranges': '12',
+                    'reason: scans of one stamp differ in beam count or angles': '6',
+                    'reason: stamp went backwards or repeated': '2'}
+
+        def reported() -> dict:
+            return {v.key: v.value for m in diagnostics[-1:] for v in m.status[0].values
+                    if m.status[0].name == 'reward_node: inputs'}
+
+        assert spin_until(executor, lambda: expected.items() <= reported().items(), 3.0), (
+            reported())
+        assert diagnostics[-1].status[0].level == DiagnosticStatus.WARN
         for node in (reward, probe.node, publisher):
             node.destroy_node()
 
@@ -178,8 +210,18 @@ def test_runtime_parameters_are_applied_or_refused():
         assert reward.config.tau == 0.12 and reward.config.beta == 2.0
         refused = reward.set_parameters([Parameter('tau', value=0.0)])
         assert not refused[0].successful and reward.config.tau == 0.12
-        read_only = reward.set_parameters([Parameter('categories', value=['a'])])
-        assert not read_only[0].successful
+        assert reward.get_parameter('tau').value == 0.12
+        # alpha and beta: 0 to 1e6; a negative one is refused and nothing changes.
+        assert reward.set_parameters([Parameter('alpha', value=0.0)])[0].successful
+        assert reward.config.alpha == 0.0
+        for name in ('alpha', 'beta'):
+            assert not reward.set_parameters([Parameter(name, value=-1.0)])[0].successful
+        assert (reward.config.alpha, reward.config.beta) == (0.0, 2.0)
+        for name, value in (('categories', ['a']), ('max_dist', 2.0), ('num_bins', 8),
+                            ('sync_timeout', 1.0), ('graph_rate', 1.0)):
+            read_only = reward.set_parameters([Parameter(name, value=value)])
+            assert not read_only[0].successful, name
+            assert getattr(reward.config, name) != value, name
         reward.destroy_node()
 
 
