@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -61,6 +62,15 @@ def published_strings(node, executor, topic: str, values: range, period: float) 
         executor.spin_once(timeout_sec=period)
 
 
+def recorder_counts(diagnostics: list) -> dict[str, int]:
+    """Return the newest counts the recorder reported on /diagnostics (received, written)."""
+    for message in reversed(diagnostics):
+        status = message.status[0]
+        if status.name == 'recorder_node':
+            return {v.key: int(v.value) for v in status.values if v.key != 'cpu_percent'}
+    return {}
+
+
 def read_strings(folder: Path, topic: str) -> list[int]:
     with AnyReader([folder], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         return [int(reader.deserialize(raw, c.msgtype).data)
@@ -75,26 +85,35 @@ def test_recorder_writes_a_complete_bag_on_ctrl_c(tmp_path):
     wait_for_line(recorder, 'recording /test/reliable, /test/scan')
     with ros_context(domain) as context:
         probe = Probe(context, 'publisher')
+        diagnostics = probe.listen(DiagnosticArray, '/diagnostics', qos.RELIABLE)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe.node)
         scans = probe.node.create_publisher(LaserScan, '/test/scan', qos.SENSOR)
-        published_strings(probe.node, executor, '/test/reliable', range(300), 0.002)
         spin_until(executor, lambda: scans.get_subscription_count() > 0, timeout=20.0)
         for k in range(20):
             scans.publish(LaserScan(ranges=[float(k), math.inf]))
             executor.spin_once(timeout_sec=0.01)
-        spin_until(executor, lambda: False, timeout=1.0)
+        # Best effort may lose a few: count what the recorder got (its 1 Hz /diagnostics).
+        spin_until(executor, lambda: recorder_counts(diagnostics).get('received') == 20, 5.0)
+        heard = recorder_counts(diagnostics).get('received', 0)
+        assert heard >= 15
+        published_strings(probe.node, executor, '/test/reliable', range(300), 0.002)
+        # Stop only once every message is in: the 300 reliable ones after the scans.
+        assert spin_until(executor, lambda: recorder_counts(diagnostics).get('written')
+                          == heard + 300, 30.0), recorder_counts(diagnostics)
     recorder.send_signal(signal.SIGINT)
     output, _ = recorder.communicate(timeout=30)
     assert recorder.returncode == 0, output
-    assert '0 dropped' in output
+    assert (f'{heard + 300} messages on 2 topics written, {heard + 300} received, 0 dropped'
+            in output), output
     assert read_strings(bag, '/test/reliable') == list(range(300))
     reader = BagReader(bag)
     assert reader.topics['/test/reliable'].offered_qos_profiles[0]['reliability'] == 'reliable'
     assert reader.topics['/test/scan'].offered_qos_profiles[0]['reliability'] == 'best_effort'
     decoder = MessageDecoder(reader)
     ranges = [decoder.decode(m).ranges for m in reader.messages({'/test/scan'})]
-    assert len(ranges) >= 15 and all(r[1] == math.inf for r in ranges)
+    assert len(ranges) == heard and all(r[1] == math.inf for r in ranges)
+    assert [r[0] for r in ranges] == sorted(r[0] for r in ranges)  # in the order sent
 
 
 def test_killed_recorder_is_recovered_losing_at_most_the_last_chunk(tmp_path):
@@ -108,7 +127,13 @@ def test_killed_recorder_is_recovered_losing_at_most_the_last_chunk(tmp_path):
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(probe.node)
         published_strings(probe.node, executor, '/test/seq', range(200), 0.002)
-        spin_until(executor, lambda: False, timeout=1.0)  # > flush_period: all 200 written
+
+        def on_disk() -> int:
+            # What a reader finds in the file being written (flushed chunks only).
+            return sum(1 for _ in BagReader(bag).messages())
+
+        # Within flush_period (0.2 s) of arriving, all 200 are in chunks on disk.
+        assert spin_until(executor, lambda: on_disk() == 200, 20.0), on_disk()
         publisher = probe.node.create_publisher(String, '/test/seq', DEEP_RELIABLE)
         for value in range(200, 260):
             publisher.publish(String(data=str(value)))
@@ -151,7 +176,8 @@ def test_player_plays_a_real_recording_with_remap_offset_and_clock(real_scans):
                        'rate:=2.0', "remap:=['/scan:=/scan/obstacles']",
                        'wait_for_subscribers:=true')
         spin_until(executor, lambda: player.poll() is not None, timeout=60.0)
-        spin_until(executor, lambda: False, timeout=0.5)
+        # The last scans may still be on their way (best effort: one may be lost).
+        spin_until(executor, lambda: len(scans) == expected, timeout=5.0)
         output, _ = player.communicate(timeout=10)
     assert player.returncode == 0, output
     assert expected - 2 <= len(scans) <= expected, output
