@@ -15,7 +15,7 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -28,7 +28,8 @@ from reff_policy.checkpoint import ObservationLayout, save_checkpoint
 from reff_reward import qos
 from reff_reward.conversions import ns_to_time, read_record, time_to_ns
 from reff_reward.lockstep import (
-    CommandGate, in_session, new_session, ObservationGate, session_tag, TAG_MODULUS)
+    check_tick, CommandGate, in_session, new_session, ObservationGate, session_name,
+    session_tag, TAG_MODULUS)
 from reff_sim.point_env import PointTaskEnv
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
@@ -48,17 +49,22 @@ def test_session_tags_mark_every_stamp_of_a_session():
     assert in_session(5 * DT_NS + tag, session)
     assert not in_session(5 * DT_NS + tag + 1, session)
     assert not in_session(5 * DT_NS, session)
-    sessions = {new_session() for _ in range(50)}
-    assert len(sessions) == 50
-    # A DT_NS multiple keeps the tag: the stamp modulo TAG_MODULUS is the tag.
-    assert DT_NS % TAG_MODULUS == 0
+    # Every start is a session of its own, whatever name it was given.
+    sessions = {new_session('run') for _ in range(50)}
+    assert len(sessions) == 50 and {session_name(s) for s in sessions} == {'run'}
+    assert session_name(new_session()) == 's' and session_name('a-b-c') == 'a-b'
+    # A tick of whole milliseconds keeps the tag: the stamp modulo TAG_MODULUS is the tag.
+    check_tick(DT_NS)
+    for tick in (DT_NS + 1000, 0):
+        with pytest.raises(ValueError, match='whole number of milliseconds'):
+            check_tick(tick)
 
 
 def test_command_gate_takes_exactly_one_answer_per_observation():
     session = 'sgate'
     tag = session_tag(session)
     gate = CommandGate(session)
-    assert gate.admit(DT_NS + tag) == 'from before this start'
+    assert gate.admit(DT_NS + tag) == 'future stamp'  # nothing published yet
     gate.expect(DT_NS + tag)
     assert gate.admit(2 * DT_NS + tag) == 'future stamp'
     assert gate.admit(DT_NS + tag + 1) == 'another session'
@@ -68,7 +74,7 @@ def test_command_gate_takes_exactly_one_answer_per_observation():
     assert gate.admit(DT_NS + tag) == 'duplicate'
     gate.expect(3 * DT_NS + tag)  # the 2 * DT_NS observation was final: never answered
     assert gate.admit(2 * DT_NS + tag) == 'stale stamp'
-    assert gate.admit(0 * DT_NS + tag) == 'from before this start'
+    assert gate.admit(0 * DT_NS + tag) == 'stale stamp'
     assert gate.admit(3 * DT_NS + tag) is None
     assert gate.admit(4 * DT_NS + tag) == 'future stamp'  # nothing is pending
 
@@ -80,6 +86,12 @@ def test_observation_gate_adopts_one_session_and_never_goes_back():
     assert gate.record_problem({'session': 'smine'}) is None
     assert gate.session == 'smine'
     assert gate.record_problem({'session': 'sother'}) == 'another session'
+    # Given a name, it follows the first session of that name, and that one only.
+    named = ObservationGate('run')
+    assert named.record_problem({'session': 'other-1a'}) == 'another session'
+    assert named.session is None
+    assert named.record_problem({'session': 'run-2b'}) is None and named.session == 'run-2b'
+    assert named.record_problem({'session': 'run-3c'}) == 'another session'
     assert gate.stamp_problem(DT_NS + 7 + (tag != 7)) == 'another session'
     gate.answer(3 * DT_NS + tag)
     assert gate.stamp_problem(2 * DT_NS + tag) == 'older than the last answered'
@@ -353,23 +365,32 @@ def test_a_lost_command_does_not_hang_the_run(fixed_policy):
     from rclpy.parameter import Parameter
 
     from reff_policy.policy_node import PolicyNode
+    from reff_reward.reward_node import RewardNode
     from reff_sim.sim_node import SimNode
 
     with ros_context() as context:
         sim = SimNode(context=context, parameter_overrides=[
             Parameter('lockstep', value=True), Parameter('seed', value=SEED),
             Parameter('stall_timeout', value=0.5)])
+        reward = RewardNode(context=context, parameter_overrides=[
+            Parameter('categories', value=list(CATEGORIES)), Parameter('reliable', value=True),
+            Parameter('use_step_records', value=True), Parameter('max_dist', value=3.0),
+            Parameter('publish_graph', value=False)])
         probe = Probe(context)
         records = probe.listen(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
+        rewards = probe.listen(Vector3Stamped, 'reff/reward', qos.LOCKSTEP)
         driver = Node('silent_driver', context=context)
         commands = driver.create_publisher(TwistStamped, 'cmd_vel', qos.LOCKSTEP)
         executor = SingleThreadedExecutor(context=context)
-        for node in (sim, probe.node, driver):
+        for node in (sim, reward, probe.node, driver):
             executor.add_node(node)
-        # The driver "loses" its answer to the first observation: the sim publishes it again.
-        assert spin_until(executor, lambda: len(records) >= 2, 10.0)
+        # The driver "loses" its answer to the first observation: the sim publishes it again,
+        # and the reward node sends that stamp's reward again for whoever waits on it.
+        assert spin_until(executor, lambda: len(records) >= 2 and len(rewards) >= 2, 10.0)
         assert sim.counts['stalls'] >= 1 and sim.counts['steps'] == 0
         assert time_to_ns(records[1].header.stamp) == time_to_ns(records[0].header.stamp)
+        assert rewards[1] == rewards[0] and reward.counts['repeated'] >= 1
+        assert reward.counts['processed'] == 1 and reward.counts['invalid'] == 0
         command = TwistStamped()
         command.header.stamp = records[0].header.stamp
         commands.publish(command)
@@ -397,8 +418,68 @@ def test_a_lost_command_does_not_hang_the_run(fixed_policy):
         assert time_to_ns(last.header.stamp) == time_to_ns(pending.header.stamp)
         for publisher, message in sim._last_observation:
             publisher.publish(message)
-        assert spin_until(executor, lambda: policy.resent == 1, 10.0)
+        assert spin_until(executor, lambda: policy.resent == 1, 10.0), policy.gate.dropped
         assert spin_until(executor, lambda: len(answers) == sent + 1, 10.0)
         assert policy.actions_sent == sent
         again = answers[-1]
         assert again.header.stamp == last.header.stamp and again.twist == last.twist
+
+
+def test_malformed_records_and_a_restarted_sim_of_the_same_name_are_refused(fixed_policy):
+    """Nothing on reff/step can stop a node; a new start under the same name is a stranger."""
+    from rclpy.parameter import Parameter
+
+    from reff_policy.policy_node import PolicyNode
+    from reff_reward.reward_node import RewardNode
+    from reff_sim.sim_node import SimNode
+
+    with ros_context() as context:
+        sim = SimNode(context=context, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('seed', value=SEED),
+            Parameter('session', value='run')])
+        policy = PolicyNode(context=context, parameter_overrides=[
+            Parameter('checkpoint', value=str(fixed_policy)), Parameter('lockstep', value=True),
+            Parameter('session', value='run')])
+        reward = RewardNode(context=context, parameter_overrides=[
+            Parameter('categories', value=list(CATEGORIES)), Parameter('reliable', value=True),
+            Parameter('use_step_records', value=True), Parameter('session', value='run'),
+            Parameter('max_dist', value=3.0), Parameter('publish_graph', value=False)])
+        stranger = Node('record_forger', context=context)
+        forged = stranger.create_publisher(DiagnosticArray, 'reff/step', qos.LOCKSTEP)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (sim, policy, reward, stranger):
+            executor.add_node(node)
+        assert spin_until(executor, lambda: sim.counts['steps'] >= 20, 30.0)
+        bad = []
+        for values in ([], [KeyValue(key='episode', value='1')],
+                       [KeyValue(key=k, value=v) for k, v in (
+                           ('episode', 'x'), ('step', '1'), ('r_ext', '0.0'),
+                           ('terminated', 'False'), ('truncated', 'False'),
+                           ('episode_start', 'False'))]):
+            message = DiagnosticArray()
+            # In the session and ahead of it: only the content is wrong.
+            message.header.stamp = ns_to_time(10**6 * DT_NS + session_tag(sim.config.session))
+            if values:
+                message.status = [DiagnosticStatus(name='reff/step', values=values)]
+            bad.append(message)
+        for message in bad:
+            forged.publish(message)
+        assert spin_until(executor, lambda: sum(
+            n for k, n in reward.reasons.items() if k.startswith('step record')) == 3, 10.0)
+        assert spin_until(executor, lambda: sum(
+            n for k, n in policy.gate.dropped.items() if k.startswith('step record')) == 3, 10.0)
+        assert spin_until(executor, lambda: sim.counts['steps'] >= 40, 30.0)  # it goes on
+        # A second start called 'run' (a respawned simulator) is not the session followed.
+        steps = sim.counts['steps']
+        executor.remove_node(sim)
+        sim.destroy_node()
+        again = SimNode(context=context, parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('seed', value=SEED),
+            Parameter('session', value='run')])
+        executor.add_node(again)
+        assert spin_until(executor, lambda: policy.gate.dropped['another session'] >= 6, 10.0)
+        assert spin_until(executor, lambda: reward.reasons['another session'] >= 5, 10.0)
+        spin_until(executor, lambda: False, 1.0)
+        assert again.counts['steps'] == 0 and again.counts['commands'] == 0
+        assert policy.actions_sent in (steps, steps + 1)  # the last may have been in flight
+        assert reward.counts['invalid'] == 3

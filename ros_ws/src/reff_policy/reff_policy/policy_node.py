@@ -49,7 +49,8 @@ from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
 from reff_reward import qos
 from reff_reward.conversions import (
-    ns_to_time, read_record, scan_problem, scan_ranges, time_to_ns, vector3_array)
+    ns_to_time, read_record, record_problem, scan_problem, scan_ranges, time_to_ns,
+    vector3_array)
 from reff_reward.discovery import spin_node
 from reff_reward.lockstep import ObservationGate
 from reff_reward.scan_model import scan_to_vicinity
@@ -80,8 +81,8 @@ class PolicyNode(Node):
             read_only=True)).value
         reliable = reliable or self.lockstep
         session = self.declare_parameter('session', '', ParameterDescriptor(
-            description="the simulator session to answer; '' takes the first step record's",
-            read_only=True)).value
+            description="name of the simulator session to answer; '' follows the first step "
+                        "record's session", read_only=True)).value
         self.use_step_records = self.declare_parameter(
             'use_step_records', False, ParameterDescriptor(
                 description="wait for each stamp's reff/step record; no command at episode ends",
@@ -118,7 +119,9 @@ class PolicyNode(Node):
                                                             qos.RELIABLE)
         self._needed = {('scan', c) for c in range(len(self.layout.categories))} | {
             'imu', 'mag', 'odom'}
-        if self.mode == 'train':
+        # Lockstep needs the records: they say which observations end an episode (no
+        # answer) and carry the session.
+        if self.mode == 'train' or self.lockstep:
             self.use_step_records = True
         record_qos = qos.LOCKSTEP if reliable else qos.RELIABLE
         if self.use_step_records:
@@ -187,7 +190,7 @@ class PolicyNode(Node):
         stamp = time_to_ns(message.header.stamp)
         problem = self.gate.stamp_problem(stamp)
         if problem is None and key == 'record':
-            problem = self.gate.record_problem(read_record(message))
+            problem = record_problem(message) or self.gate.record_problem(read_record(message))
         if problem is None and stamp == self.gate.last_answered:
             # The simulator published this observation again (a stall): answer it the same.
             if key == 'record' and self._last_command and self._last_command[0] == stamp:

@@ -36,7 +36,9 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
     """Return the command line of each node."""
     spec = task_spec(args.task, args.level)
     lockstep = 'true' if args.lockstep else 'false'
-    session = getattr(args, 'session', None) or new_session()
+    # One session name for the three nodes: reward_node and policy_node follow the
+    # simulator started with it, and no other.
+    session = new_session()
     categories = '[' + ','.join(f"'{c}'" for c in spec.categories) + ']'
 
     def command(module: str, parameters: dict[str, str]) -> list[str]:
@@ -139,7 +141,11 @@ class NodeProcesses(dict):
 
 def start_processes(commands: dict[str, list[str]], log_folder: Path | None = None,
                     processes: NodeProcesses | None = None) -> NodeProcesses:
-    """Start each command; forward its output with a ``[name]`` prefix, or to a log file."""
+    """Start each command; forward its output with a ``[name]`` prefix, or to a log file.
+
+    Call it from a thread that lives as long as the nodes should (the main thread): the
+    kernel signals a node when the thread that started it ends.
+    """
     processes = NodeProcesses() if processes is None else processes
     # Each node ends when this process does, however it ends (see die_with_launcher).
     environment = dict(os.environ, **{PARENT_PID_VARIABLE: str(os.getpid())})
@@ -177,7 +183,7 @@ def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
 
 
 def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[str, int]:
-    """SIGINT every process, wait up to ``grace`` seconds, then terminate; return exit codes.
+    """SIGINT every process, wait up to ``grace`` seconds, then kill; return exit codes.
 
     Asked to stop again while waiting (a second Ctrl-C), it kills what is left.
     """
@@ -190,8 +196,9 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[st
         try:
             codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            process.terminate()
-            codes[name] = process.wait(timeout=5.0)
+            # A node already stopping ignores further signals: only SIGKILL ends a hung one.
+            process.kill()
+            codes[name] = process.wait()
         except KeyboardInterrupt:
             for other in processes.values():
                 if other.poll() is None:

@@ -142,3 +142,25 @@ def read_record(message: object) -> dict[str, object]:
             except ValueError:
                 values[pair.key] = float(text)
     return values
+
+
+STEP_RECORD_KEYS = ('episode', 'step', 'r_ext', 'terminated', 'truncated', 'episode_start')
+"""What a consumer of ``reff/step`` needs from every record."""
+
+
+def record_problem(message: object) -> str | None:
+    """Return why a ``reff/step`` record cannot be used, or None when it is well formed."""
+    if not message.status:
+        return 'step record without a status'
+    try:
+        values = read_record(message)
+    except ValueError as error:
+        return f'step record with an unreadable value ({error})'
+    missing = [key for key in STEP_RECORD_KEYS if key not in values]
+    if missing:
+        return f'step record without {", ".join(missing)}'
+    if not all(isinstance(values[k], bool) for k in ('terminated', 'truncated', 'episode_start')):
+        return 'step record whose flags are not True/False'
+    if not (isinstance(values['r_ext'], (int, float)) and math.isfinite(values['r_ext'])):
+        return 'step record whose r_ext is not a finite number'
+    return None

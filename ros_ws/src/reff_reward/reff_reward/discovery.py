@@ -46,8 +46,8 @@ def die_with_launcher() -> None:
             armed = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) == 0
         except (OSError, AttributeError):
             armed = False
-    if os.getppid() != launcher:  # it died before the signal was armed
-        os.kill(os.getpid(), signal.SIGTERM)
+    if os.getppid() != launcher:  # it died before the signal was armed: nothing to serve
+        sys.exit(0)
     if not armed:
         threading.Thread(target=_watch_parent, args=(launcher,), daemon=True).start()
 
@@ -83,10 +83,9 @@ class StopRequest:
 def init_for_main(args: list[str] | None = None) -> StopRequest:
     """``rclpy.init`` for a node executable: loopback by default, our stop handling."""
     localhost_by_default()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopRequest()
     die_with_launcher()
-    return stop
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return StopRequest()
 
 
 def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],

@@ -6,11 +6,13 @@ its ``reff/step`` record, all with one stamp) and advances only when the
 command answering that observation arrives: a ``TwistStamped`` whose header
 carries the observation's stamp. Two things keep strangers out:
 
-* a **session**: every sim_node start has a session id, written into each step
-  record. Its *tag* (1-999 ns) is added to every stamp of that start, so every
-  message of a session, a LaserScan as much as a record or a command, says
-  which session it belongs to; a leftover or restarted simulator on the same
-  domain, whose streams share the topics and simulated times, never matches.
+* a **session**: every sim_node start has a session id of its own (a name, given
+  or drawn, and a fresh random part), written into each step record. Its *tag*
+  (1 ns to 1 ms) is added to every stamp of that start, so every message of a
+  session, a LaserScan as much as a record or a command, says which session it
+  belongs to; a leftover or restarted simulator on the same domain, whose
+  streams share the topics and simulated times, never matches, even when it was
+  started with the same name.
 * **order**: each observation is answered once, never one older than the last
   answered; the simulator applies exactly one command per observation and drops
   every other with its reason. A lost message cannot hang a run: the
@@ -22,19 +24,32 @@ from collections import Counter
 import secrets
 import zlib
 
-TAG_MODULUS = 1000
-"""Stamps of a session are ``tick * dt + tag`` with the tag in [1, TAG_MODULUS); dt is a
-whole number of microseconds, so the tag is the stamp modulo TAG_MODULUS."""
+TAG_MODULUS = 1_000_000
+"""Stamps of a session are ``tick * dt + tag`` with the tag in [1, TAG_MODULUS) ns; dt is a
+whole number of milliseconds (the simulator checks), so the tag is the stamp modulo
+TAG_MODULUS and two sessions share one with odds of one in a million."""
 
 
-def new_session() -> str:
-    """Return a fresh random session id."""
-    return 's' + secrets.token_hex(8)
+def new_session(name: str = '') -> str:
+    """Return a fresh session id: ``name`` (default 's') and a random part."""
+    return f'{name or "s"}-{secrets.token_hex(6)}'
+
+
+def session_name(session: str) -> str:
+    """Return the name part of a session id ('' when it has none)."""
+    return session.rpartition('-')[0]
 
 
 def session_tag(session: str) -> int:
-    """Return the nanoseconds that ``session`` adds to each of its stamps (1-999)."""
+    """Return the nanoseconds that ``session`` adds to each of its stamps."""
     return 1 + zlib.crc32(session.encode('utf-8')) % (TAG_MODULUS - 1)
+
+
+def check_tick(tick_ns: int) -> None:
+    """Raise ValueError unless a simulator tick keeps the stamps' tags readable."""
+    if tick_ns <= 0 or tick_ns % TAG_MODULUS:
+        raise ValueError(f'the simulation step must be a whole number of milliseconds for '
+                         f'lockstep sessions, got {tick_ns} ns')
 
 
 def in_session(stamp_ns: int, session: str) -> bool:
@@ -53,13 +68,10 @@ class CommandGate:
         """Gate the commands of ``session``."""
         self.session = session
         self.pending: int | None = None
-        self.first: int | None = None
         self.last_answered: int | None = None
 
     def expect(self, stamp_ns: int) -> None:
         """Wait for the answer to the observation stamped ``stamp_ns``."""
-        if self.first is None:
-            self.first = stamp_ns
         self.pending = stamp_ns
 
     def admit(self, stamp_ns: int) -> str | None:
@@ -72,8 +84,6 @@ class CommandGate:
             return None
         if not in_session(stamp_ns, self.session):
             return 'another session'
-        if self.first is None or stamp_ns < self.first:
-            return 'from before this start'
         if stamp_ns == self.last_answered:
             return 'duplicate'
         newest = self.pending if self.pending is not None else self.last_answered
@@ -83,14 +93,16 @@ class CommandGate:
 
 
 class ObservationGate:
-    """The answering side: this session's observations, each once, in stamp order.
+    """The answering side: one session's observations, each once, in stamp order.
 
-    With no session given, the first step record seen names it.
+    It follows the first session whose step record it sees, of the name given
+    (any name when '').
     """
 
-    def __init__(self, session: str = '') -> None:
-        """Follow ``session``, or adopt the first one seen when it is ''."""
-        self.session = session or None
+    def __init__(self, name: str = '') -> None:
+        """Follow the first session called ``name`` (any when '')."""
+        self.name = name
+        self.session: str | None = None
         self.last_answered = -1
         self.dropped: Counter = Counter()
 
@@ -109,6 +121,8 @@ class ObservationGate:
             return None  # a simulator without sessions: stamps alone order the run
         session = str(session)
         if self.session is None:
+            if self.name and session_name(session) != self.name:
+                return 'another session'
             self.session = session
         return None if session == self.session else 'another session'
 

@@ -57,7 +57,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from reff_reward import qos
 from reff_reward.conversions import (
-    ns_to_time, odometry_pose, read_record, scan_problem, scan_ranges, time_to_ns)
+    ns_to_time, odometry_pose, read_record, record_problem, scan_problem, scan_ranges,
+    time_to_ns)
 from reff_reward.discovery import spin_node
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
 from reff_reward.goal_frames import Goal, GoalFrames, Pose2D
@@ -151,13 +152,14 @@ class RewardNode(Node):
         self._pending: dict[int, dict] = {}
         self._records: dict[int, tuple[bool, float]] = {}
         self._gate = ObservationGate(config.session)
+        self._last_outputs: list[tuple[object, object]] = []
         self._last_stamp = [-1] * len(config.categories)
         self._goal: Goal | None = None
         self._reward = ScanSetReward(self._settings(config))
         # Listed from the start so that /diagnostics always shows them, 0 included.
         self.counts: Counter = Counter(dict.fromkeys(
             ('received', 'processed', 'dropped', 'invalid', 'invalid_readings', 'restarts',
-             'foreign'), 0))
+             'foreign', 'repeated'), 0))
         self.reasons: Counter = Counter()
         self.compute_seconds = 0.0
         self._next_graph = 0.0
@@ -203,8 +205,8 @@ class RewardNode(Node):
             ('use_step_records', False, read_only(
                 "wait for the simulator's reff/step record of each stamp (episode starts)")),
             ('session', '', read_only(
-                "with use_step_records: the simulator session to follow; '' takes the first "
-                "step record's")),
+                "with use_step_records: name of the simulator session to follow; '' follows "
+                "the first step record's session")),
             ('reliable', False, read_only('reliable deep queues (lockstep runs)')),
             ('compute_kappa', True, read_only('compute the algebraic connectivity')),
             ('publish_graph', True, read_only('publish the graph as a MarkerArray')),
@@ -313,7 +315,18 @@ class RewardNode(Node):
 
     def _step_callback(self, message: DiagnosticArray) -> None:
         stamp = time_to_ns(message.header.stamp)
+        problem = record_problem(message)
+        if problem is not None:
+            self._count_invalid(problem)
+            return
         record = read_record(message)
+        if self.config.use_step_records and stamp == self._gate.last_answered:
+            # The simulator published its pending observation again (a stall): whoever
+            # waits for this stamp's reward gets it again.
+            self.counts['repeated'] += 1
+            for publisher, output in self._last_outputs:
+                publisher.publish(output)
+            return
         if self._foreign(stamp, record):
             return
         self._records[stamp] = (bool(record.get('episode_start', False)),
@@ -323,8 +336,9 @@ class RewardNode(Node):
     def _foreign(self, stamp: int, record: dict | None = None) -> bool:
         """With step records: tell (and count) whether a message is not for this run.
 
-        Another session's, one older than the newest processed stamp, or a copy of
-        that stamp's (the simulator re-publishing an observation after a stall).
+        Another session's or one older than the newest processed stamp is counted as
+        foreign; a copy of that stamp's (the simulator re-publishing an observation
+        after a stall) is passed over here and answered by its record.
         """
         if not self.config.use_step_records:
             return False
@@ -333,7 +347,7 @@ class RewardNode(Node):
         if problem is None and record is not None:
             problem = gate.record_problem(record)
         if problem is None and stamp == gate.last_answered:
-            problem = 'a copy of the newest processed stamp'
+            return True  # a copy of the newest processed stamp: its record re-sends it
         if problem is None:
             return False
         self.counts['foreign'] += 1
@@ -347,7 +361,10 @@ class RewardNode(Node):
             return
         problem = scan_problem(message, self.config.max_beams, self.config.max_dist,
                                allow_negative_increment=True)
-        if problem is None and stamp <= self._last_stamp[category]:
+        # With step records, the same stamp again is the simulator re-publishing an
+        # observation not yet processed (a stall): it fills the set in.
+        again = self.config.use_step_records and stamp == self._last_stamp[category]
+        if problem is None and stamp <= self._last_stamp[category] and not again:
             jump = self._last_stamp[category] - stamp
             if not self.config.use_step_records and jump > seconds_ns(self.config.restart_jump):
                 self._restart(jump)
@@ -479,6 +496,8 @@ class RewardNode(Node):
         stamped.header.frame_id = frame_id
         stamped.vector.x, stamped.vector.y, stamped.vector.z = resistance, intrinsic, kappa
         self._stamped_publisher.publish(stamped)
+        # Only the stamped output is sent again for a copy: a listener can tell it is one.
+        self._last_outputs = [(self._stamped_publisher, stamped)]
         if extrinsic is not None:
             total = float(total_reward(extrinsic, intrinsic, self.config.alpha))
             self._r_total_publisher.publish(Float64(data=total))

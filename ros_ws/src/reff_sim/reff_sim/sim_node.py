@@ -30,7 +30,7 @@ seconds is published again. Otherwise a timer steps it at ``rate`` Hz with the
 latest ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
 ``cmd_vel_stamped``). Either way linear.x is in m/s and angular.z in rad/s,
 mapped to the action by the robot's top speed and yaw rate. Every stamp of a
-start carries its session's tag (1-999 ns), so a leftover simulator's streams
+start carries its session's tag (1 ns to 1 ms), so a leftover simulator's streams
 never pass for this one's. The ``reset`` service (std_srvs/Trigger) starts a
 new episode.
 """
@@ -55,7 +55,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from reff_reward import qos
 from reff_reward.conversions import array_vector3, ns_to_time, time_to_ns, vicinity_to_scan
 from reff_reward.discovery import spin_node
-from reff_reward.lockstep import CommandGate, new_session, session_tag
+from reff_reward.lockstep import check_tick, CommandGate, new_session, session_tag
 from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
 from reff_sim.tasks import LEVELS, TASKS
 
@@ -124,6 +124,7 @@ class SimNode(Node):
         self._cmd_subscription = self.create_subscription(
             TwistStamped if stamped else Twist, 'cmd_vel', self._cmd_vel_callback, record_qos)
         self._reset_service = self.create_service(Trigger, 'reset', self._reset_callback)
+        check_tick(int(round(self.env.world.dt * 1e9)))
         self._tag = session_tag(config.session)
         self.gate = CommandGate(config.session)
         self.counts: Counter = Counter()
@@ -170,7 +171,8 @@ class SimNode(Node):
             ('imu_frame_id', 'imu_link', _descriptor('frame of the IMU')),
             ('odom_frame_id', 'odom', _descriptor('odometry frame')),
             ('session', '', _descriptor(
-                "id of this start, written into every step record; '' draws a fresh one")),
+                "name of this start's session; a random part is added, so each start is a "
+                "session of its own ('' names it 's')")),
             ('stall_timeout', 2.0, _descriptor(
                 'lockstep: seconds without a valid command before the pending observation is '
                 'published again (0 never)', floating_point_range=[FloatingPointRange(
@@ -183,7 +185,7 @@ class SimNode(Node):
             values[name] = self.declare_parameter(name, default, descriptor).value
         if values['task'] not in TASKS:
             raise ValueError(f'task must be one of {", ".join(TASKS)}, got {values["task"]!r}')
-        values['session'] = values['session'] or new_session()
+        values['session'] = new_session(values['session'])
         return SimNodeConfig(**values)
 
     # ---------------------------------------------------------------- callbacks
