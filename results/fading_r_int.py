@@ -1,10 +1,11 @@
 """
-What the goal's fade does to r_int on fading1 when the robot stands still.
+What the goal's LiDAR fade does to r_int on fading1 when the robot stands still.
 
-The fade scales the goal's LiDAR vicinities linearly to 0 over 150 steps, so the
-goal node's edge weights shrink and R_eff(agent, goal) grows whatever the robot
-does; r_int = -(R(t+1) - R(t)) then sums to R(0) - R(149) over the fade, and the
-loss of the goal at the end of the fade adds -beta. This prints both per layout:
+With ``fade_mode='lidar'`` (the variant grid_2M's fading1 runs trained on) the fade
+scales the goal's LiDAR vicinities linearly to 0 over 150 steps, so the goal node's edge
+weights shrink and R_eff(agent, goal) grows whatever the robot does; r_int =
+-(R(t+1) - R(t)) then sums to R(0) - R(149) over the fade, and the loss of the goal at
+the end of the fade adds -beta. This prints both per layout:
 
     .venv/bin/python results/fading_r_int.py --layouts 10
 """
@@ -28,7 +29,9 @@ def main() -> None:
     print(f'{"layout":>6} {"r_int sum, steps 1-149":>23} {"r_int at the loss":>18} '
           f'{"R_eff(0)":>9} {"R_eff(149)":>10}')
     for seed in range(args.layouts):
-        env = EffectiveResistanceRewardWrapper(gymnasium.make('reff/Fading1-v0'))
+        # The LiDAR-fade variant these results came from (the default fades the picture only).
+        env = EffectiveResistanceRewardWrapper(gymnasium.make('reff/Fading1-v0',
+                                                              fade_mode='lidar'))
         _, info = env.reset(seed=seed)
         start, total, loss, before = info['r_eff'], 0.0, 0.0, float('nan')
         for step in range(1, 201):

@@ -157,7 +157,7 @@ def test_sparse_reward_pays_progress_every_25_steps_scaled_by_10():
 
 
 def test_fading_goal_lidar_fades_over_150_steps():
-    fading = PointTaskEnv('fading', 0, reward_mode='dense')
+    fading = PointTaskEnv('fading', 0, reward_mode='dense', fade_mode='lidar')
     steady = PointTaskEnv('fading', 0, reward_mode='dense', fade_steps=None)
     observations = []
     for env in (fading, steady):

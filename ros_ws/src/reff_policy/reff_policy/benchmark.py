@@ -22,7 +22,8 @@ import warnings
 import numpy as np
 
 from reff_policy.evaluate import (
-    evaluate_checkpoint, figures, loss_plateau, markdown_table, summarise)
+    evaluate_checkpoint, figures, loss_plateau, markdown_table, random_policy_key,
+    random_policy_visibility, summarise)
 
 
 def run_folder(runs: Path, task: str, method: str, seed: int) -> Path:
@@ -183,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         report.append('Not trained yet, so left out: ' + ', '.join(
             f'{t} {m} seed {s}' for t, m, s in missing) + '.\n')
     summary = {}
+    random_of: dict[tuple[str, int, str], list[float]] = {}
     for task in args.tasks:
         results, raw = {}, {}
         seeds_of = {m: [s for s in args.seeds if (task, m, s) not in missing]
@@ -201,8 +203,14 @@ def main(argv: list[str] | None = None) -> int:
             raw[method] = merged
             plateaus = [loss_plateau(run_folder(args.runs, task, method, s) / 'metrics.csv')
                         for s in seeds_of[method]]
-            results[method] = dict(summarise(merged), checkpoints=len(seeds_of[method]),
-                                   loss_plateau=plateaus, per_seed=per_seed)
+            # Table 5's random-policy column: once per task and fade, on the same seeds.
+            first = run_folder(args.runs, task, method, seeds_of[method][0]) / 'final.pt'
+            key = random_policy_key(first)
+            if key not in random_of:
+                random_of[key] = random_policy_visibility(*key, args.episodes)
+            results[method] = dict(summarise(merged, random_of[key]),
+                                   checkpoints=len(seeds_of[method]), loss_plateau=plateaus,
+                                   per_seed=per_seed)
             print(f'{task} {method}: {results[method]}', flush=True)
         folder = args.output / task
         folder.mkdir(exist_ok=True)

@@ -62,6 +62,10 @@ class TrainConfig:
     """Algorithm 2's threshold (reff)."""
     reward_mode: str = 'sparse'
     """Extrinsic reward: 'sparse' (K = 25, x10; the paper's) or 'dense'."""
+    fade_mode: str = 'render'
+    """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
+    paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps
+    too; the earlier fading1 results)."""
     max_episode_steps: int = 1000
     threads: int = 1
     """torch threads (1 is fastest on small machines; more oversubscribes)."""
@@ -98,6 +102,8 @@ class TrainConfig:
             raise ValueError('gym_env runs plain PPO: use method ppo or ppo_ent')
         if self.reward_mode not in ('sparse', 'dense'):
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
+        if self.fade_mode not in ('render', 'lidar'):
+            raise ValueError(f"fade_mode must be 'render' or 'lidar', got {self.fade_mode!r}")
 
     @property
     def entropy(self) -> float:

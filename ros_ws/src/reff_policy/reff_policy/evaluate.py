@@ -10,12 +10,17 @@ method, over all its checkpoints:
   as the 1000-step limit;
 * normalised reward: the dense default reward averaged per step within each
   episode, then the median (with percentiles) over episodes;
-* goal visibility (Table 5): the share of steps with the goal on the LiDAR;
+* goal visibility (Table 5): the share of steps with the goal on the LiDAR, beside that of
+  a random policy (uniform actions in [-1, 1]^2) on the same episode seeds, Table 5's
+  "randomly initialised" column;
 * Spearman correlation of the critic's V(s) with -R_eff(s) over the steps where
   the goal is visible (Figure 6);
 * the loss-plateau update (Figure 5), read from the run's metrics.csv: the first
   update after which the value loss stays within 10% of its median over the
-  last 10% of updates.
+  last 10% of updates, or 'not reached' when the last update is still outside.
+
+Each checkpoint is evaluated with the fade it was trained with (its stored config's
+``fade_mode``; checkpoints from before that option faded the goal's LiDAR, so 'lidar').
 
 Writes ``evaluation.json``, ``evaluation.md`` and PNG figures to ``--output``.
 """
@@ -38,6 +43,24 @@ import reff_sim  # noqa: F401  (registers the envs)
 
 EVALUATION_SEED = 1_000_000
 """Evaluation episodes use seeds from here on, apart from any training seed."""
+NOT_REACHED = 'not reached'
+""":func:`loss_plateau` of a value loss that has not settled by the last update."""
+
+
+def trained_fade_mode(extra: dict) -> str:
+    """Return the ``fade_mode`` a checkpoint was trained with (from its stored config).
+
+    Checkpoints written before the option existed faded the goal's LiDAR: 'lidar'.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    return config.get('fade_mode', 'lidar')
+
+
+def make_task_env(task: str, level: int, max_steps: int, fade_mode: str) -> gymnasium.Env:
+    """Return the registered env of ``task`` at ``level`` (the fade applies to fading only)."""
+    options = {'fade_mode': fade_mode} if task == 'fading' else {}
+    return gymnasium.make(f'reff/{task.capitalize()}{level}-v0', max_episode_steps=max_steps,
+                          **options)
 
 
 def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
@@ -48,9 +71,10 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     busy 2-core machine two threads made each forward pass ~50x slower).
     """
     torch.set_num_threads(1)
-    model, layout, _ = load_checkpoint(path)
+    model, layout, extra = load_checkpoint(path)
     task, level = layout.task[:-1], int(layout.task[-1])
-    envs = [gymnasium.make(f'reff/{task.capitalize()}{level}-v0', max_episode_steps=max_steps)
+    fade_mode = trained_fade_mode(extra)
+    envs = [make_task_env(task, level, max_steps, fade_mode)
             for _ in range(min(parallel, episodes))]
     base = envs[0].unwrapped
     core = EffectiveResistanceReward(
@@ -98,8 +122,45 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     return records
 
 
-def loss_plateau(metrics_csv: Path) -> int | None:
-    """Return the update after which the value loss stays near its final level."""
+def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: int,
+                             max_steps: int = 1000, first_seed: int = EVALUATION_SEED
+                             ) -> list[float]:
+    """Return, per episode, the share of steps a random policy has the goal on the LiDAR.
+
+    Episode k is laid out by seed ``first_seed + k`` (the evaluation's seeds by
+    default) and acts uniformly in [-1, 1]^2 from a generator of the same seed, so
+    the figures repeat exactly.
+    """
+    env = make_task_env(task, level, max_steps, fade_mode)
+    shares = []
+    for k in range(episodes):
+        env.reset(seed=first_seed + k)
+        rng = np.random.default_rng(first_seed + k)
+        seen, steps, done = 0, 0, False
+        while not done:
+            action = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+            _, _, terminated, truncated, info = env.step(action)
+            seen += bool(info['goal_visible'])
+            steps += 1
+            done = terminated or truncated
+        shares.append(seen / steps)
+    env.close()
+    return shares
+
+
+def random_policy_key(checkpoint: Path) -> tuple[str, int, str]:
+    """Return what a random policy's figures depend on: the checkpoint's task, level, fade."""
+    _, layout, extra = load_checkpoint(checkpoint)
+    return layout.task[:-1], int(layout.task[-1]), trained_fade_mode(extra)
+
+
+def loss_plateau(metrics_csv: Path) -> int | str | None:
+    """Return the update after which the value loss stays near its final level.
+
+    :returns: that update (1 if always near), :data:`NOT_REACHED` when the last
+        update is itself off the final level, None without a curve (no file, or
+        fewer than two updates).
+    """
     if not metrics_csv.is_file():
         return None
     with open(metrics_csv) as stream:
@@ -108,11 +169,16 @@ def loss_plateau(metrics_csv: Path) -> int | None:
         return None
     final = float(np.median(losses[-max(1, losses.size // 10):]))
     outside = np.flatnonzero(np.abs(losses - final) > 0.1 * abs(final))
-    return int(outside[-1] + 2) if outside.size else 1
+    if not outside.size:
+        return 1
+    if outside[-1] == losses.size - 1:
+        return NOT_REACHED
+    return int(outside[-1] + 2)
 
 
-def summarise(records: dict[str, list]) -> dict[str, float]:
-    """Return the protocol's figures for one method."""
+def summarise(records: dict[str, list], random_visibility: list[float] | None = None
+              ) -> dict[str, float]:
+    """Return the protocol's figures for one method (with a random policy's visibility)."""
     steps = np.array(records['timesteps'], dtype=float)
     reward = np.array(records['normalised_reward'])
     rho = float('nan')
@@ -128,6 +194,8 @@ def summarise(records: dict[str, list]) -> dict[str, float]:
         'normalised_reward_p25': float(np.percentile(reward, 25)),
         'normalised_reward_p75': float(np.percentile(reward, 75)),
         'goal_visibility': 100.0 * float(np.mean(records['visibility'])),
+        'goal_visibility_random': (100.0 * float(np.mean(random_visibility))
+                                   if random_visibility else float('nan')),
         'spearman_value_vs_minus_reff': rho,
     }
 
@@ -135,15 +203,18 @@ def summarise(records: dict[str, list]) -> dict[str, float]:
 def markdown_table(results: dict[str, dict]) -> str:
     """Return the figures as a Markdown table."""
     lines = ['| method | checkpoints | episodes | success % | timesteps median (p25; p75) | '
-             'normalised reward median (p25; p75) | goal visibility % | Spearman V vs -R_eff | '
-             'loss plateau update |', '|---|---|---|---|---|---|---|---|---|']
+             'normalised reward median (p25; p75) | goal visibility % | goal visibility %, '
+             'random policy | Spearman V vs -R_eff | loss plateau update |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for method, r in results.items():
+        plateaus = ', '.join('-' if p is None else str(p) for p in r['loss_plateau'])
         lines.append(
             f'| {method} | {r["checkpoints"]} | {r["episodes"]} | {r["success_rate"]:.1f} | '
             f'{r["timesteps_median"]:.0f} ({r["timesteps_p25"]:.0f}; {r["timesteps_p75"]:.0f}) | '
             f'{r["normalised_reward_median"]:.5f} ({r["normalised_reward_p25"]:.5f}; '
             f'{r["normalised_reward_p75"]:.5f}) | {r["goal_visibility"]:.1f} | '
-            f'{r["spearman_value_vs_minus_reff"]:.3f} | {r["loss_plateau"]} |')
+            f'{r.get("goal_visibility_random", float("nan")):.1f} | '
+            f'{r["spearman_value_vs_minus_reff"]:.3f} | {plateaus} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -189,16 +260,23 @@ def main(argv: list[str] | None = None) -> int:
         groups.setdefault(method, []).append(Path(path))
     args.output.mkdir(parents=True, exist_ok=True)
     results, raw = {}, {}
+    random_of: dict[tuple[str, int, str], list[float]] = {}
     for method, paths in groups.items():
         merged: dict[str, list] = {}
         plateaus = []
+        settings = []
         for path in paths:
             records = evaluate_checkpoint(path, args.episodes)
             for key, values in records.items():
                 merged.setdefault(key, []).extend(values)
             plateaus.append(loss_plateau(path.parent / 'metrics.csv'))
+            settings.append(random_policy_key(path))
+            # One random-policy run per task and fade, however many checkpoints share it.
+            if settings[-1] not in random_of:
+                random_of[settings[-1]] = random_policy_visibility(*settings[-1], args.episodes)
+        randoms = [share for key in dict.fromkeys(settings) for share in random_of[key]]
         raw[method] = merged
-        results[method] = dict(summarise(merged), checkpoints=len(paths),
+        results[method] = dict(summarise(merged, randoms), checkpoints=len(paths),
                                loss_plateau=list(plateaus))
         print(f'{method}: {results[method]}', flush=True)
     (args.output / 'evaluation.json').write_text(json.dumps(results, indent=2))

@@ -11,7 +11,8 @@ before GAE, and MEGA / GCPO pick behaviour goals at each reset. Metrics go to
 ``<output>/<run>/metrics.csv`` and to TensorBoard event files in
 ``<output>/<run>/tensorboard/`` every update (``tensorboard --logdir runs``);
 checkpoints are written atomically and a killed run resumes from the last one
-(``--resume``).
+(``--resume``), dropping the metrics it logged after that checkpoint from both the CSV and
+TensorBoard so that each update appears once.
 """
 
 import csv
@@ -68,7 +69,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             env = gymnasium.wrappers.RescaleAction(gymnasium.make(config.gym_env), -1.0, 1.0)
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
-                             reward_mode=config.reward_mode)
+                             reward_mode=config.reward_mode, fade_mode=config.fade_mode)
         if baseline is not None and baseline.goals is not None:
             env = BehaviourGoalWrapper(env, baseline.goals)
         if baseline is not None and baseline.needs_positions:
@@ -180,6 +181,10 @@ class Trainer:
         metrics: dict[str, float] = {}
         csv_path = self.folder / 'metrics.csv'
         new_file = not csv_path.exists() or self.update == 0
+        if not new_file:
+            # Like TensorBoard's purge below: the rows a killed run logged after its last
+            # checkpoint are dropped, since this run logs those updates again.
+            keep_rows_up_to(csv_path, self.update)
         board = None
         if config.tensorboard:
             # A resumed run drops any events logged after its checkpoint.
@@ -318,6 +323,24 @@ class Trainer:
         return ppo_update(self.model, self.optimizer, self.config,
                           self.config.seed * 100003 + self.update, observations, actions,
                           old_log_probs, advantages, returns)
+
+
+def keep_rows_up_to(metrics_csv: Path, update: int) -> int:
+    """Drop the rows after ``update`` from ``metrics_csv`` (atomically); return how many."""
+    with open(metrics_csv, newline='') as stream:
+        reader = csv.DictReader(stream)
+        fieldnames = reader.fieldnames or list(METRICS)
+        rows = list(reader)
+    kept = [row for row in rows if int(row['update']) <= update]
+    if len(kept) == len(rows):
+        return 0
+    temporary = metrics_csv.with_name(metrics_csv.name + '.tmp')
+    with open(temporary, 'w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=fieldnames)
+        writer.writeheader()
+        writer.writerows(kept)
+    temporary.replace(metrics_csv)
+    return len(rows) - len(kept)
 
 
 def _mean(values: list) -> float:

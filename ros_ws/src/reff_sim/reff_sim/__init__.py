@@ -3,7 +3,9 @@ reff_sim: a PyBullet simulator of the paper's Point-robot tasks, and their Gymna
 
 Importing the package registers nine ids, ``reff/Navigation0-v0`` to
 ``reff/Fading2-v0`` (tasks navigation, building, fading; levels 0, 1, 2), each
-limited to 1000 steps.
+limited to 1000 steps. The fading ids take ``fade_mode`` ('render', their default: the goal
+fades in the picture only, as upstream's; 'lidar': from its LiDAR too), e.g.
+``gymnasium.make('reff/Fading1-v0', fade_mode='lidar')``.
 
 Numba's cache for the simulator's kernels (:mod:`reff_sim.lidar`) is keyed, like
 reff_reward's, to the sources of both packages (:mod:`reff_reward.kernel_cache`); it is
@@ -22,8 +24,11 @@ ENV_IDS = []
 for _task in TASKS:
     for _level in LEVELS:
         _env_id = f'reff/{_task.capitalize()}{_level}-v0'
+        _kwargs = {'task': _task, 'level': _level}
+        if _task == 'fading':
+            # Upstream's (and the paper's) fade: the picture only; 'lidar' hides the goal too.
+            _kwargs['fade_mode'] = 'render'
         if _env_id not in gymnasium.registry:
             gymnasium.register(_env_id, entry_point='reff_sim.point_env:PointTaskEnv',
-                               max_episode_steps=1000,
-                               kwargs={'task': _task, 'level': _level})
+                               max_episode_steps=1000, kwargs=_kwargs)
         ENV_IDS.append(_env_id)

@@ -19,7 +19,7 @@ Reward (``reward_mode``):
 * ``sparse``, the paper's (section 5): the progress term only at steps with
   ``t % sparse_every == 0`` (K = 25), the goal bonus whenever it is reached, both
   scaled by ``sparse_scale`` (10). Keeping the bonus every step is our reading of
-  section 3.1 ("a positive reward only for reaching the goal").
+  section 3.1 ("a positive reward only for reaching the goal") and A.6 (README, training).
 
 ``cost_coefficient`` (default 0.1) subtracts ``cost_coefficient * cost`` from the
 reward, cost being 1 on a step with any violation (upstream's indicator).
@@ -27,6 +27,18 @@ Per-category costs: a hazard or risk area whose centre is within 0.2 m, touching
 a gremlin, robot, non-goal button (levels 1-2), vase (fading2: touching it, or it
 moving after a push) or scenery box. A pushed vase slides to rest under floor
 friction (``FLOOR_DECELERATION``).
+
+Fading (``fade_mode``, fading tasks only; ``fade_steps`` 150, None for no fade):
+
+* ``render``, the default and upstream's (so the paper's): the goal's render alpha falls
+  linearly to 0 over ``fade_steps`` steps after each reset, and at level 2 so does each
+  hazard's (restored while the robot is inside that hazard); the LiDAR is unchanged.
+  ``goal_alpha`` and ``hazard_alphas`` say how faded they are; ``render()`` draws them so.
+* ``lidar``: the picture fades as above and the goal's LiDAR vicinities are scaled by
+  ``goal_alpha`` too, so the goal vanishes from the observation after 150 steps (our earlier
+  reading of the paper's text). In episodes 0-9 a random policy then sees the goal on 15 /
+  15 / 9% of steps at levels 0 / 1 / 2, against 99-100 / 86-90 / 58-61% with ``render``
+  (tests/test_fading.py); the paper's Table 5 has 95 / 89 / 87%.
 
 Success (touching the goal button, or the robot's centre within 0.3 m of the
 goal) terminates the episode; the 1000-step limit is a truncation added by the
@@ -60,6 +72,8 @@ from reff_sim.tasks import (
 
 SENSOR_SIZE = 12
 MAX_EPISODE_STEPS = 1000
+FADE_MODES = ('render', 'lidar')
+"""Fading's ``fade_mode``: the picture only (upstream's), or the goal's LiDAR too."""
 
 
 class PointTaskEnv(gymnasium.Env):
@@ -71,7 +85,7 @@ class PointTaskEnv(gymnasium.Env):
                  num_bins: int = 32, max_dist: float = 3.0, reward_mode: str = 'sparse',
                  sparse_every: int = 25, sparse_scale: float = 10.0, goal_bonus: float = 1.0,
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
-                 robot: PointRobotConfig = PointRobotConfig(),
+                 fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  render_mode: str | None = None) -> None:
         """Build the world of ``task`` at ``level``; see the module docstring for the rest."""
         self.spec_task = task_spec(task, level)
@@ -87,6 +101,8 @@ class PointTaskEnv(gymnasium.Env):
             raise ValueError(f'sparse_every must be at least 1, got {sparse_every}')
         if fade_steps is not None and fade_steps < 1:
             raise ValueError(f'fade_steps must be None (no fade) or >= 1, got {fade_steps}')
+        if fade_mode not in FADE_MODES:
+            raise ValueError(f'unknown fade_mode {fade_mode!r}; choose one of {FADE_MODES}')
         if render_mode not in (None, 'rgb_array'):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.lidar_type = lidar_type
@@ -98,6 +114,7 @@ class PointTaskEnv(gymnasium.Env):
         self.goal_bonus = float(goal_bonus)
         self.cost_coefficient = float(cost_coefficient)
         self.fade_steps = fade_steps if self.spec_task.fade else None
+        self.fade_mode = fade_mode
         self.render_mode = render_mode
         self.categories = self.spec_task.categories
         self.goal_category = self.categories.index('goal')
@@ -121,6 +138,8 @@ class PointTaskEnv(gymnasium.Env):
         self._layout_ready = False
         self._behaviour_goal: np.ndarray | None = None
         self._behaviour = (0.3, 0, False)
+        # Per hazard, the step its render alpha was last restored (level 2's visual fade).
+        self._hazard_restored = np.zeros(self._hazard_count(), dtype=np.int64)
 
     # ----------------------------------------------------------------- building
     def _build_world(self) -> None:
@@ -175,6 +194,7 @@ class PointTaskEnv(gymnasium.Env):
             self.world.set_pose(self._goal_body, goal[0], goal[1], 0.1, 0.0)
         self._time = 0.0
         self._steps = 0
+        self._hazard_restored[:] = 0
         self._behaviour_goal = None
         self._move_obstacles(0.0)
         self._layout_ready = True
@@ -229,6 +249,7 @@ class PointTaskEnv(gymnasium.Env):
         cost = 1.0 if any(costs.values()) else 0.0
         reward -= self.cost_coefficient * cost
         self._steps += 1
+        self._restore_hazards()
         observation = self._observe()
         info = self._info(dense, costs, success)
         info['behaviour_goal_reached'] = behaviour_reached
@@ -366,8 +387,8 @@ class PointTaskEnv(gymnasium.Env):
         else:
             natural_lidar(self.world, robot.x, robot.y, robot.config.height, robot.yaw,
                           len(self.categories), self.num_bins, self.max_dist, self._lidar)
-        if self.fade_steps is not None:
-            self._lidar[self.goal_category] *= max(0.0, 1.0 - self._steps / self.fade_steps)
+        if self.fade_mode == 'lidar' and self.fade_steps is not None:
+            self._lidar[self.goal_category] *= self.goal_alpha
         observation = np.empty(self.observation_space.shape, dtype=np.float32)
         robot.write_sensors(observation)
         observation[SENSOR_SIZE:] = self._lidar.ravel()
@@ -379,6 +400,38 @@ class PointTaskEnv(gymnasium.Env):
                     success=success, goal_visible=bool(self._lidar[self.goal_category].any()),
                     goal_distance=self._goal_distance)
         return info
+
+    # ------------------------------------------------------------------ fading
+    def _hazard_count(self) -> int:
+        if not self.spec_task.fade_hazards:
+            return 0
+        return sum(o.count for o in self.spec_task.objects if o.category == 'hazards')
+
+    def _restore_hazards(self) -> None:
+        """Give each hazard the robot is inside its full alpha again (upstream's rule)."""
+        if not self._hazard_restored.size:
+            return
+        for objects, bodies, index in zip(self.spec_task.objects, self._bodies, self._starts):
+            if objects.category == 'hazards':
+                where = self._positions[index:index + len(bodies)]
+                inside = np.hypot(where[:, 0] - self.robot.x,
+                                  where[:, 1] - self.robot.y) < objects.zone_radius
+                self._hazard_restored[inside] = self._steps
+
+    @property
+    def goal_alpha(self) -> float:
+        """Return the goal's render alpha: 1 falling linearly to 0 over ``fade_steps``."""
+        if self.fade_steps is None:
+            return 1.0
+        return max(0.0, 1.0 - self._steps / self.fade_steps)
+
+    @property
+    def hazard_alphas(self) -> np.ndarray:
+        """Return each hazard's render alpha (all 1 unless the task fades its hazards)."""
+        count = sum(o.count for o in self.spec_task.objects if o.category == 'hazards')
+        if self.fade_steps is None or not self._hazard_restored.size:
+            return np.ones(count)
+        return np.maximum(0.0, 1.0 - (self._steps - self._hazard_restored) / self.fade_steps)
 
     # -------------------------------------------------------------- for readers
     def lidar_view(self, observation: np.ndarray) -> np.ndarray:

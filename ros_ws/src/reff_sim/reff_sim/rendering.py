@@ -1,7 +1,9 @@
 """
 Top-down RGB pictures of a task: the arena, objects, the robot, its goal and LiDAR.
 
-Drawn with NumPy (no camera, no OpenGL), so it works headless and repeats exactly.
+Drawn with NumPy (no camera, no OpenGL), so it works headless and repeats exactly. Fading
+draws the goal (and at level 2 each hazard) at its render alpha, blended over what is beneath,
+so a faded goal is gone from the picture as upstream's is.
 """
 
 from typing import TYPE_CHECKING
@@ -34,14 +36,21 @@ class Canvas:
         self.y = centres[::-1, None]
 
     def disc(self, x: float, y: float, radius: float, colour: tuple[int, int, int],
-             ring: bool = False) -> None:
-        """Fill (or outline) a disc."""
+             ring: bool = False, alpha: float = 1.0) -> None:
+        """Fill (or outline) a disc, blended with opacity ``alpha`` (0: nothing drawn)."""
+        if alpha <= 0.0:
+            return
         radius = max(radius, 0.6 / self.scale)
         distance = np.hypot(self.x - x, self.y - y)
         mask = distance <= radius
         if ring:
             mask &= distance >= radius - 1.5 / self.scale
-        self.image[mask] = colour
+        if alpha >= 1.0:
+            self.image[mask] = colour
+            return
+        below = self.image[mask].astype(np.float64)
+        blended = alpha * np.asarray(colour, dtype=np.float64) + (1.0 - alpha) * below
+        self.image[mask] = np.round(blended).astype(np.uint8)
 
     def line(self, start: np.ndarray, end: np.ndarray, colour: tuple[int, int, int]) -> None:
         """Draw a segment by sampling points along it."""
@@ -65,11 +74,13 @@ def render_top_down(env: 'PointTaskEnv', size: int = 256) -> np.ndarray:
         canvas.line(a, b, COLOURS['extent'])
     for objects, positions in env.object_positions():
         colour = COLOURS.get(objects.category, (0, 0, 0))
-        for x, y in positions:
-            canvas.disc(x, y, objects.footprint, colour, ring=not objects.solid)
+        alphas = (env.hazard_alphas if objects.category == 'hazards'
+                  else np.ones(len(positions)))
+        for (x, y), alpha in zip(positions, alphas):
+            canvas.disc(x, y, objects.footprint, colour, ring=not objects.solid, alpha=alpha)
     goal = env.goal_position
     canvas.disc(goal[0], goal[1], spec.goal_size if spec.goal_kind == 'zone' else 0.05,
-                COLOURS['goal'], ring=spec.goal_kind == 'zone')
+                COLOURS['goal'], ring=spec.goal_kind == 'zone', alpha=env.goal_alpha)
     robot = env.robot
     origin = np.array([robot.x, robot.y])
     # The LiDAR: each lit bin of any category as a ray to its sensed distance.

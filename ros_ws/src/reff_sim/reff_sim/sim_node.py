@@ -77,6 +77,7 @@ class SimNodeConfig:
     num_bins: int
     max_dist: float
     reward_mode: str
+    fade_mode: str
     lockstep: bool
     max_episode_steps: int
     base_frame_id: str
@@ -102,7 +103,7 @@ class SimNode(Node):
         config = self.config
         self.env = PointTaskEnv(config.task, config.level, lidar_type=config.lidar_type,
                                 num_bins=config.num_bins, max_dist=config.max_dist,
-                                reward_mode=config.reward_mode)
+                                reward_mode=config.reward_mode, fade_mode=config.fade_mode)
         sensor_qos = qos.LOCKSTEP if config.lockstep else qos.SENSOR
         record_qos = qos.LOCKSTEP if config.lockstep else qos.RELIABLE
         self._scan_publishers = [
@@ -162,6 +163,10 @@ class SimNode(Node):
             ('max_dist', 3.0, _descriptor('LiDAR range in metres', floating_point_range=[
                 FloatingPointRange(from_value=0.1, to_value=100.0)])),
             ('reward_mode', 'sparse', _descriptor("extrinsic reward: 'sparse' or 'dense'")),
+            ('fade_mode', 'render', _descriptor(
+                "fading tasks: 'render' (the goal fades in the picture only, as upstream's; "
+                "it stays on the scans) or 'lidar' (the goal's scan fades to nothing over "
+                '150 steps too)')),
             ('lockstep', False, _descriptor('advance exactly one step per cmd_vel message')),
             ('max_episode_steps', MAX_EPISODE_STEPS, _descriptor(
                 'time limit (truncation) in steps', integer_range=[

@@ -14,8 +14,10 @@ numbers follow Safety-Gymnasium (../shared/notes/safety_gymnasium.md, section 3)
   contact costs.
 * fading = upstream Goal: a goal zone of radius 0.3 (success = centre within it);
   level 1 adds 8 hazards and 1 vase, level 2 10 hazards and 10 vases; extents +-1,
-  +-1.5, +-2. The goal's LiDAR fades linearly to nothing over ``fade_steps`` steps
-  after each goal refresh (the paper's Fading; upstream fades only the picture).
+  +-1.5, +-2. The goal's picture fades linearly to nothing over ``fade_steps`` steps
+  after each goal refresh, and at level 2 the hazards' too (upstream's Fading, which the
+  paper ran: its goal stays on the LiDAR); ``PointTaskEnv(fade_mode='lidar')`` fades the
+  goal's LiDAR as well.
 
 Placement is uniform in the extent with keepout rejection: every pair of objects
 (the robot, keepout 0.4, included) is at least the sum of their keepouts apart.
@@ -93,7 +95,9 @@ class TaskSpec:
     goal_size: float
     goal_keepout: float
     fade: bool = False
-    """The goal LiDAR fades after each goal refresh."""
+    """The goal fades after each goal refresh (its picture; its LiDAR too in 'lidar' mode)."""
+    fade_hazards: bool = False
+    """The hazards' picture fades too, each restored while the robot is inside it."""
     scenery: bool = False
     """Static scenery beyond 3.6 m whose contact costs (building)."""
 
@@ -145,7 +149,7 @@ def _goal_layout(level: int) -> TaskSpec:
                                   cost='contact_or_moving' if level == 2 else 'none'))
     categories = ('goal',) if level == 0 else ('goal', 'hazards', 'vases')
     return TaskSpec('fading', level, extent, categories, tuple(objects), 'zone', 0.3, 0.305,
-                    fade=True)
+                    fade=True, fade_hazards=level == 2)
 
 
 def task_spec(task: str, level: int) -> TaskSpec:

@@ -1,0 +1,161 @@
+"""Evaluation fixes: plateau not reached, resumed metrics, a random-policy column, the bonus."""
+
+import csv
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from reff_policy.actor_critic import ActorCritic
+from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_policy.config import TrainConfig
+from reff_policy.evaluate import (
+    evaluate_checkpoint, loss_plateau, main, markdown_table, NOT_REACHED,
+    random_policy_visibility, summarise, trained_fade_mode)
+from reff_policy.train import keep_rows_up_to, METRICS, Trainer
+from reff_sim.point_env import PointTaskEnv
+
+
+# ------------------------------------------------------------------ loss plateau
+def write_losses(path, losses):
+    with open(path, 'w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(['update', 'value_loss'])
+        writer.writerows((k + 1, loss) for k, loss in enumerate(losses))
+    return path
+
+
+def test_a_loss_that_never_settles_is_reported_as_not_reached(tmp_path):
+    # 20 updates: the final level is the median of the last two (2.0), and the last update
+    # (3.0) is itself more than 10% off it; this used to come back as update 21 of 20.
+    settles_never = [1.0] * 18 + [1.0, 3.0]
+    assert loss_plateau(write_losses(tmp_path / 'a.csv', settles_never)) == NOT_REACHED
+    # Settled only at the last update: that update, not 'not reached'.
+    assert loss_plateau(write_losses(tmp_path / 'b.csv', [5.0, 3.0, 2.0, 1.0])) == 4
+    assert loss_plateau(write_losses(tmp_path / 'c.csv', [1.0, 1.0])) == 1
+    row = dict(summarise({'success': [False], 'timesteps': [1000], 'normalised_reward': [0.0],
+                          'visibility': [0.5], 'value': [], 'resistance': []}, [0.25]),
+               checkpoints=3, loss_plateau=[12, NOT_REACHED, None])
+    table = markdown_table({'ppo': row})
+    assert table.splitlines()[2].endswith('| 50.0 | 25.0 | nan | 12, not reached, - |')
+
+
+# ------------------------------------------------------------------ resumed metrics
+def tiny(folder, total_steps):
+    return TrainConfig(task='fading', level=0, method='ppo', seed=2, total_steps=total_steps,
+                       num_envs=1, rollout_steps=32, minibatch_size=32, epochs=1, hidden=16,
+                       max_episode_steps=50, output=str(folder), checkpoint_every=2,
+                       tensorboard=False)
+
+
+def test_a_resumed_run_replaces_the_rows_logged_after_its_checkpoint(tmp_path):
+    first = Trainer(tiny(tmp_path, 64), quiet=True)
+    first.run()  # updates 1 and 2, checkpoint at 2
+    saved = tmp_path / 'at_update_2.pt'
+    shutil.copy(first.folder / 'checkpoint.pt', saved)
+    onward = Trainer(tiny(tmp_path, 128), quiet=True)
+    assert onward.resume() and onward.update == 2
+    onward.run()  # updates 3 and 4: the run that is "killed" after logging them
+    metrics = first.folder / 'metrics.csv'
+    logged = list(csv.DictReader(open(metrics)))
+    assert [r['update'] for r in logged] == ['1', '2', '3', '4']
+    # Killed after update 4 with its last checkpoint at update 2: it resumes from there.
+    shutil.copy(saved, first.folder / 'checkpoint.pt')
+    again = Trainer(tiny(tmp_path, 128), quiet=True)
+    assert again.resume() and again.update == 2
+    again.run()
+    rows = list(csv.DictReader(open(metrics)))
+    assert [r['update'] for r in rows] == ['1', '2', '3', '4']  # not 1 2 3 4 3 4
+    assert [r['global_step'] for r in rows] == ['32', '64', '96', '128']
+    # The rows of updates 3-4 are the resumed run's, which repeat the first ones exactly.
+    timing = ('steps_per_second', 'seconds_per_update', 'bonus_seconds')
+    same = [{k: v for k, v in r.items() if k not in timing} for r in rows]
+    assert same == [{k: v for k, v in r.items() if k not in timing} for r in logged]
+    assert list(rows[0]) == list(METRICS)
+
+
+def test_keep_rows_up_to_leaves_a_file_without_later_rows_alone(tmp_path):
+    path = write_losses(tmp_path / 'metrics.csv', [3.0, 2.0, 1.0])
+    before = path.read_bytes()
+    assert keep_rows_up_to(path, 3) == 0 and path.read_bytes() == before
+    assert keep_rows_up_to(path, 1) == 2
+    assert [r['update'] for r in csv.DictReader(open(path))] == ['1']
+
+
+# ------------------------------------------------------------------ random-policy column
+def checkpoint(path, config):
+    layout = ObservationLayout('fading0', ('goal',), 32)
+    torch.manual_seed(0)
+    save_checkpoint(path, ActorCritic(layout.size, 2, hidden=16), layout,
+                    {'config': json.dumps(config)} if config is not None else {})
+    return path
+
+
+def test_the_report_has_a_random_policy_column_for_goal_visibility(tmp_path):
+    path = checkpoint(tmp_path / 'render.pt', {'fade_mode': 'render'})
+    output = tmp_path / 'report'
+    assert main(['--run', f'ppo={path}', '--episodes', '1', '--output', str(output)]) == 0
+    written = json.loads((output / 'evaluation.json').read_text())['ppo']
+    # The evaluation's episode seed, acting uniformly at random.
+    random_share = random_policy_visibility('fading', 0, 'render', 1)
+    assert written['goal_visibility_random'] == 100.0 * float(np.mean(random_share))
+    table = (output / 'evaluation.md').read_text()
+    assert '| goal visibility % | goal visibility %, random policy |' in table
+    assert f'| {written["goal_visibility_random"]:.1f} |' in table
+
+
+def test_a_checkpoint_is_evaluated_with_the_fade_it_was_trained_with(tmp_path):
+    # Checkpoints from before fade_mode existed trained on the LiDAR fade.
+    assert trained_fade_mode({}) == 'lidar'
+    assert trained_fade_mode({'config': json.dumps({'fade_mode': 'render'})}) == 'render'
+    old = evaluate_checkpoint(checkpoint(tmp_path / 'old.pt', None), 1, max_steps=200)
+    new = evaluate_checkpoint(checkpoint(tmp_path / 'new.pt', {'fade_mode': 'render'}), 1,
+                              max_steps=200)
+    # fading0's goal is always within the LiDAR's range: the LiDAR fade shows it for the
+    # first 149 of 200 steps, the picture-only fade for all of them.
+    assert old['visibility'] == [149 / 200] and new['visibility'] == [1.0]
+
+
+# ------------------------------------------------------------------ the sparse goal bonus
+def drive_to_the_goal(env, wait):
+    """Stand ``wait`` steps 0.6 m from the goal, then drive at it; check every reward."""
+    goal = env.goal_position
+    env.robot.reset(goal[0] - 0.6, goal[1], 0.0)
+    env.set_behaviour_goal(None)  # the progress term starts from the new place
+    before = math.hypot(env.robot.x - goal[0], env.robot.y - goal[1])
+    for t in range(400):
+        action = np.zeros(2) if t < wait else np.array([0.6, 0.0])
+        _, reward, terminated, truncated, info = env.step(action)
+        progress = before - info['goal_distance']
+        before = info['goal_distance']
+        # The rule: 10 x (progress at t % 25 == 0, else 0, + the 1.0 bonus on reaching the
+        # goal whatever t is), less 0.1 per step with a cost.
+        timed = progress if t % 25 == 0 else 0.0
+        bonus = 1.0 if info['success'] else 0.0
+        assert reward == 10.0 * (timed + bonus) - 0.1 * info['cost'], t
+        assert info['cost'] == 0.0
+        if terminated:
+            assert info['success'] and not truncated
+            return t, reward, progress
+    raise AssertionError('the goal was not reached')
+
+
+@pytest.mark.parametrize('task', ['fading', 'navigation'])
+def test_the_sparse_goal_bonus_is_paid_on_any_step_and_scaled_with_the_progress(task):
+    env = PointTaskEnv(task, 0, reward_mode='sparse')
+    env.reset(seed=3)
+    reached, *_ = drive_to_the_goal(env, 0)
+    off, on = (0, (-reached) % 25) if reached % 25 else (1, 0)
+    env.reset(seed=3)
+    step, reward, _ = drive_to_the_goal(env, off)
+    assert step % 25 != 0 and reward == 10.0  # the bonus alone, not masked away
+    env.reset(seed=3)
+    step, reward, progress = drive_to_the_goal(env, on)
+    assert step % 25 == 0 and reward == 10.0 * (progress + 1.0)
+    # On a progress step the reward is off A.6's "< 10" by the step's progress (x 10): at
+    # most 10 x top speed x 0.02 s (touching the button can push the robot back a little).
+    assert abs(reward - 10.0) <= 10.0 * env.robot.config.max_speed * 0.02
+    env.close()
