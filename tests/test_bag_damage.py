@@ -4,19 +4,26 @@ import json
 import os
 from pathlib import Path
 import random
+import re
 import shutil
+import signal
+import struct
 import subprocess
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk, StreamReader
+from mcap.writer import CompressionType, Writer
 import pytest
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import Imu, LaserScan
+from std_msgs.msg import String
 import yaml
 
 from conftest import REPO
@@ -24,6 +31,7 @@ from reff_bags import bag_evaluation, bag_info
 from reff_bags.bag_reader import BagReader
 from reff_bags.bag_recovery import main as recover_main
 from reff_bags.bag_writer import BagWriter
+from reff_bags.message_definitions import message_definition
 from reff_bags.qos_profiles import profile_to_dict
 from reff_reward import qos
 from reff_reward import scan_trace
@@ -261,3 +269,229 @@ def test_player_plays_past_the_damaged_chunk_and_logs_the_loss(intact, tmp_path)
     assert f'lost 1 chunk ({lost} messages) at offset {layout[MIDDLE][0]}' in output
     assert 'playing on' in output
     assert f'played {len(keep)} messages' in output
+
+
+# --- a damaged length field: the chunk's header, its index and its CRC decide ----------
+
+SMALL_STEPS = 200
+"""Two topics, a message on each per step: 400 messages in 6 chunks of 4 KiB."""
+DAMAGED = 2
+"""The chunk whose length field is damaged: two intact chunks before it, three after."""
+COMPRESSIONS = {'none': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
+                'lz4': CompressionType.LZ4}
+
+
+def write_small_mcap(path: Path, compression: CompressionType) -> Path:
+    """Write a rosbag2-profile .mcap of 400 std_msgs/String messages in 6 chunks."""
+    with open(path, 'wb') as stream:
+        writer = Writer(stream, chunk_size=4096, compression=compression)
+        writer.start(profile='ros2', library='reff_bags')
+        schema = writer.register_schema(
+            name='std_msgs/msg/String', encoding='ros2msg',
+            data=message_definition('std_msgs/msg/String').encode('utf-8'))
+        channels = [writer.register_channel(topic=topic, message_encoding='cdr',
+                                            schema_id=schema, metadata={})
+                    for topic in ('/small/a', '/small/b')]
+        for k in range(SMALL_STEPS):
+            for channel in channels:
+                text = String(data=f'message {k} on {channel}')
+                writer.add_message(channel_id=channel, log_time=k * 10_000_000,
+                                   publish_time=k * 10_000_000, sequence=k,
+                                   data=serialize_message(text))
+        writer.finish()
+    return path
+
+
+@pytest.fixture(scope='module')
+def small(tmp_path_factory) -> dict[str, tuple[bytes, list]]:
+    """Return each compression's intact .mcap bytes and its chunks (offset, length, messages)."""
+    folder = tmp_path_factory.mktemp('small')
+    bags = {}
+    for name, compression in COMPRESSIONS.items():
+        path = write_small_mcap(folder / f'{name}.mcap', compression)
+        layout = chunk_layout(path)
+        assert len(layout) == 6 and sum(len(c[2]) for c in layout) == 2 * SMALL_STEPS
+        bags[name] = path.read_bytes(), layout
+    return bags
+
+
+def data_end(data: bytes) -> int:
+    """Return where the DataEnd record starts: a killed recording's file ends there."""
+    summary_start = struct.unpack_from('<Q', data, len(data) - 8 - 20)[0]
+    assert data[summary_start - 13] == Opcode.DATA_END
+    return summary_start - 13
+
+
+def records_length_at(data: bytes, offset: int) -> int:
+    """Return where the chunk header at ``offset`` holds its records length."""
+    (name_length,) = struct.unpack_from('<I', data, offset + 9 + 28)
+    return offset + 9 + 32 + name_length
+
+
+def flip_bit(data: bytearray, at: int, bit: int) -> int:
+    """Flip one bit of the uint64 at ``at``; return its new value."""
+    value = struct.unpack_from('<Q', data, at)[0] ^ (1 << bit)
+    struct.pack_into('<Q', data, at, value)
+    return value
+
+
+def end_as(data: bytearray, layout: list, ending: str) -> bytearray:
+    """End the file as a recording would have: finished, killed, or killed mid-chunk.
+
+    'finished': as written; 'killed': no DataEnd, summary or footer; 'cut': killed
+    halfway through its last chunk.
+    """
+    if ending != 'finished':
+        data = data[:data_end(data)]
+    if ending == 'cut':
+        data = data[:layout[-1][0] + layout[-1][1] // 2]
+    return data
+
+
+def read_small(path: Path) -> tuple[BagReader, list]:
+    reader = BagReader(path)
+    return reader, [(m.topic, m.log_time_ns, m.data) for m in reader.messages()]
+
+
+@pytest.mark.parametrize('field, bit', [('record', bit) for bit in (0, 3, 13, 14, 22, 40, 63)]
+                         + [('header', bit) for bit in (0, 13, 63)])
+@pytest.mark.parametrize('ending', ['finished', 'killed', 'cut'])
+@pytest.mark.parametrize('compression', list(COMPRESSIONS))
+def test_a_flipped_chunk_length_bit_loses_no_intact_chunk(
+        small, tmp_path, compression, ending, field, bit):
+    intact, layout = small[compression]
+    data = bytearray(intact)
+    offset, length, _ = layout[DAMAGED]
+    value = flip_bit(data, offset + 1 if field == 'record' else records_length_at(data, offset),
+                     bit)
+    path = tmp_path / 'run_0.mcap'
+    path.write_bytes(bytes(end_as(data, layout, ending)))
+    reader, read = read_small(path)
+    # Every message of every chunk, the damaged length's one too (its CRC vouches for it).
+    kept = layout if ending != 'cut' else layout[:-1]
+    assert read == [m for _, _, messages in kept for m in messages]
+    assert len(read) == (2 * SMALL_STEPS if ending != 'cut' else 2 * SMALL_STEPS - len(
+        layout[-1][2]))
+    damaged = reader.losses[0]
+    assert (damaged.offset, damaged.chunks, damaged.messages, damaged.lost_data) == (
+        offset, 0, 0, False)
+    if field == 'record':
+        why = (f'a chunk record length is damaged ({value} bytes; read by its header, the '
+               f'chunk is {length - 9} bytes and intact)')
+    else:
+        why = (f'a chunk header records length is damaged (read by its record length of '
+               f'{length - 9} bytes, the chunk is intact)')
+    assert damaged.reason == why
+    assert f'damaged records at offset {offset} (no messages lost): {why}' in reader.damage
+    if ending == 'cut':
+        assert len(reader.losses) == 2 and reader.losses[1].cut_off
+        assert reader.losses[1].offset == layout[-1][0]
+        assert f'read {len(read)} messages, lost 1 chunk (messages unknown)' in reader.damage
+    else:
+        assert len(reader.losses) == 1 and reader.messages_lost == reader.chunks_lost == 0
+        assert f'read {2 * SMALL_STEPS} messages, lost nothing' in reader.damage
+
+
+@pytest.mark.parametrize('ending', ['finished', 'killed'])
+@pytest.mark.parametrize('compression', list(COMPRESSIONS))
+def test_a_flipped_length_bit_in_a_damaged_chunk_loses_that_chunk_only(
+        small, tmp_path, compression, ending):
+    intact, layout = small[compression]
+    data = bytearray(intact)
+    offset, length, lost = layout[DAMAGED]
+    value = flip_bit(data, offset + 1, 13)
+    data[offset + length - 20] ^= 0x10  # and its records (compressed or not) too
+    path = tmp_path / 'run_0.mcap'
+    path.write_bytes(bytes(end_as(data, layout, ending)))
+    reader, read = read_small(path)
+    assert read == [m for i, (_, _, messages) in enumerate(layout) if i != DAMAGED
+                    for m in messages]
+    assert len(read) == 2 * SMALL_STEPS - len(lost)
+    assert len(reader.losses) == 1
+    loss = reader.losses[0]
+    # The chunk index, or the message index records after the chunk, count its messages.
+    assert (loss.offset, loss.chunks, loss.messages) == (offset, 1, len(lost))
+    why = ('the chunk header is damaged' if ending == 'finished' else
+           f'the chunk record length ({value} bytes) and its header disagree, and it decodes '
+           'to neither end')
+    assert loss.reason == why
+    assert f'lost 1 chunk ({len(lost)} messages) at offset {offset}: {why}' in reader.damage
+
+
+@pytest.mark.parametrize('bit', [0, 1, 2, 3])
+@pytest.mark.parametrize('ending', ['finished', 'killed'])
+@pytest.mark.parametrize('compression', list(COMPRESSIONS))
+def test_a_flipped_chunk_opcode_bit_loses_nothing(small, tmp_path, compression, ending, bit):
+    # 0x06 becomes a message index, a channel, a footer or a summary offset record.
+    intact, layout = small[compression]
+    data = bytearray(intact)
+    offset = layout[DAMAGED][0]
+    data[offset] ^= 1 << bit
+    path = tmp_path / 'run_0.mcap'
+    path.write_bytes(bytes(end_as(data, layout, ending)))
+    reader, read = read_small(path)
+    assert read == [m for _, _, messages in layout for m in messages]
+    assert len(reader.losses) == 1
+    loss = reader.losses[0]
+    assert (loss.offset, loss.chunks, loss.messages) == (offset, 0, 0)
+    assert loss.reason == (f'a chunk opcode is damaged (0x{Opcode.CHUNK ^ (1 << bit):02x}; '
+                           'read as a chunk, it is intact)')
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd'])
+def test_a_killed_recording_with_a_damaged_chunk_length_recovers_every_message(
+        small, tmp_path, capsys, compression):
+    intact, layout = small[compression]
+    data = bytearray(intact)
+    offset = layout[DAMAGED][0]
+    flip_bit(data, offset + 1, 13)
+    path = tmp_path / 'run_0.mcap'
+    path.write_bytes(bytes(end_as(data, layout, 'killed')))
+    assert recover_main([str(path)]) == 0
+    out = capsys.readouterr().out
+    assert f'damaged records at offset {offset} (no messages lost): a chunk record length' in out
+    assert 'wrote 400 messages on 2 topics (0 without messages)' in out
+    with open(tmp_path / 'run_0_recovered' / 'run_0_recovered_0.mcap', 'rb') as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        topics = {c.id: c.topic for c in reader.get_summary().channels.values()}
+        assert [(topics[m.channel_id], m.log_time, m.data)
+                for _, _, m in reader.iter_messages(log_time_order=False)] == [
+            m for _, _, messages in layout for m in messages]
+
+
+def test_player_loops_a_damaged_bag_skipping_the_damaged_chunk_each_pass(intact, tmp_path):
+    folder, layout = intact
+    bag, keep = damaged_copy(intact, tmp_path / 'run', 'flip')
+    lost = len(layout[MIDDLE][2])
+    player = subprocess.Popen(
+        [sys.executable, '-m', 'reff_bags.player_node', '--ros-args', '-p', f'bag:={bag}',
+         '-p', 'rate:=1000.0', '-p', 'clock:=false', '-p', 'loop:=true'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    lines = []
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and player.poll() is None:
+            lines.append(player.stdout.readline())
+            if 'pass 3: ' in lines[-1]:
+                break
+        player.send_signal(signal.SIGINT)
+        rest, _ = player.communicate(timeout=30)
+    finally:
+        if player.poll() is None:
+            player.kill()
+            player.communicate()
+    output = ''.join(lines) + rest
+    assert player.returncode == 1, output
+    # Each pass plays every intact message and skips the damaged chunk again ...
+    for k in (1, 2, 3):
+        assert (f'pass {k}: played {len(keep)} messages, skipped what is damaged (lost 1 chunk '
+                f'({lost} messages)); starting over') in output, output
+    # ... and the loss is warned about once in all, on the first pass.
+    where = f'lost 1 chunk ({lost} messages) at offset {layout[MIDDLE][0]}: CRC mismatch'
+    assert sum(1 for line in output.splitlines() if where in line and 'playing on' in line) == 1
+    final = [line for line in output.splitlines() if ' passes; ' in line]
+    assert len(final) == 1 and where in final[0], output
+    played, passes = map(int, re.search(r'played (\d+) messages in (\d+) passes',
+                                        final[0]).groups())
+    assert passes >= 3 and passes * len(keep) <= played < (passes + 1) * len(keep)

@@ -10,8 +10,12 @@ chunk index or the message index records written after it. Where the
 framing itself is broken (an opcode or length that cannot be right), the
 walk resumes at the next chunk: the next one the chunk index lists or, in a
 file without a sound summary (a killed recording), the next offset that
-holds a self-consistent chunk header. A file that ends inside a record is
-an unfinished recording: that loss is marked ``cut_off``.
+holds a self-consistent chunk header. A chunk record's end is trusted only
+when the chunk's own header (and the chunk index) agree with it: where one
+length field is damaged, the chunk is read to the end at which it decodes and
+passes its CRC, and the walk goes on from there (a loss of no messages, naming
+the damaged field). A file that ends inside a record is an unfinished
+recording: that loss is marked ``cut_off``.
 """
 
 from collections.abc import Iterator
@@ -31,9 +35,9 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, ChunkIndex, MessageIndex, Schema, Statistics
 
 try:
-    from lz4.frame import decompress as lz4_decompress
+    from lz4.frame import decompress as lz4_decompress, LZ4FrameDecompressor
 except ImportError:  # pragma: no cover - lz4 is optional in mcap too
-    lz4_decompress = None
+    lz4_decompress = LZ4FrameDecompressor = None
 try:
     import zstandard
     ZstdError = zstandard.ZstdError
@@ -121,8 +125,7 @@ class Loss:
     def describe(self) -> str:
         """Say what was lost, where and why, in one clause."""
         if not self.lost_data:
-            return f'skipped damaged index records at offset {self.offset} (no messages lost): ' \
-                   f'{self.reason}'
+            return f'damaged records at offset {self.offset} (no messages lost): {self.reason}'
         messages = ('messages unknown' if self.messages is None
                     else f'{self.messages} message{"" if self.messages == 1 else "s"}')
         if self.chunks == 0:
@@ -295,7 +298,28 @@ class McapScan:
         while pos < data_end:
             frame = self._frame(buf, pos, data_end)
             entry = index.get(pos)
-            if entry is not None and (frame is None or frame[1] != pos + entry.chunk_length):
+            ends = self._disputed_ends(buf, pos, frame, entry, data_end)
+            if ends:
+                # The record's length, the chunk header's and the index's disagree: the
+                # chunk is read to whichever end it decodes at (its CRC decides).
+                records = None
+                for end in ends:
+                    records = _chunk_at(buf, pos, end)
+                    if records is not None:
+                        self.losses.append(self._length_damage(buf, pos, end))
+                        yield from self._accept(records, pos, with_messages)
+                        pos, pending = end, None
+                        break
+                if records is not None:
+                    continue
+                if entry is None:
+                    resume, pending = self._lose_disputed(buf, pos, size, data_end, ends)
+                    if resume is None:
+                        break
+                    pos = resume
+                    continue
+            if entry is not None and (frame is None or frame[1] != pos + entry.chunk_length
+                                      or buf[pos] != Opcode.CHUNK):
                 # The index knows where this chunk ends even though its header is damaged.
                 self.losses.append(Loss(self.path, pos, 'the chunk header is damaged',
                                         messages=self._indexed_count(buf, size, [entry])))
@@ -345,6 +369,77 @@ class McapScan:
             pos = end
         if data_end < size and pos >= data_end:
             self.finished = True
+
+    def _disputed_ends(self, buf, pos: int, frame: tuple[int, int] | None,
+                       entry: ChunkIndex | None, data_end: int) -> list[int]:
+        """Return where a chunk at ``pos`` may end when its length fields disagree, else [].
+
+        The record's end is trusted only when the chunk's own header (its records
+        length) and the chunk index, if any, agree with it. A file cut off inside
+        its last chunk has no end to try: []. A record that is not a chunk, where the
+        index puts one or whose body is a self-consistent chunk, is a chunk whose
+        opcode is damaged.
+        """
+        chunk = buf[pos] == Opcode.CHUNK
+        if not chunk and entry is None:
+            return [frame[1]] if frame is not None and _looks_like_chunk(buf, pos, data_end) \
+                else []
+        header = _header_end(buf, pos, data_end)
+        record = frame[1] if frame is not None else None
+        indexed = pos + entry.chunk_length if entry is not None else None
+        if (chunk and record is not None and header in (None, record)
+                and indexed in (None, record)):
+            return []
+        ends = []
+        for end in (indexed, header, record):
+            if end is not None and pos + _RECORD.size < end <= data_end and end not in ends:
+                ends.append(end)
+        return ends
+
+    def _length_damage(self, buf, pos: int, end: int) -> Loss:
+        """Say which field of the chunk at ``pos``, intact to ``end``, was damaged."""
+        opcode, length = _RECORD.unpack_from(buf, pos)
+        size = end - pos - _RECORD.size
+        if opcode != Opcode.CHUNK:
+            why = f'a chunk opcode is damaged (0x{opcode:02x}; read as a chunk, it is intact)'
+        elif length != size:
+            why = (f'a chunk record length is damaged ({length} bytes; read by its header, '
+                   f'the chunk is {size} bytes and intact)')
+        else:
+            why = ('a chunk header records length is damaged (read by its record length of '
+                   f'{size} bytes, the chunk is intact)')
+        return Loss(self.path, pos, why, chunks=0, messages=0)
+
+    def _lose_disputed(self, buf, pos: int, size: int, data_end: int,
+                       ends: list[int]) -> tuple[int | None, Loss | None]:
+        """Note the chunk at ``pos`` lost (it decodes at none of ``ends``); return where to go on.
+
+        The walk goes on at the first of ``ends`` that a plausible record follows,
+        else at the next self-consistent chunk header; the message index records
+        after the lost chunk, when the walk meets them, count its messages.
+        """
+        opcode, length = _RECORD.unpack_from(buf, pos)
+        loss = Loss(self.path, pos, f'the chunk record length ({length} bytes) and its '
+                    'header disagree, and it decodes to neither end' if opcode == Opcode.CHUNK
+                    else f'a chunk whose opcode is damaged (0x{opcode:02x}) is damaged too')
+        self.losses.append(loss)
+        resume = next((end for end in ends if self._follows(buf, end, data_end)), None)
+        if resume is None:
+            resume = self._resume_at(buf, pos, size, data_end)
+            if resume is None:
+                loss.chunks = None
+                loss.reason += '; no intact chunk after it'
+                return None, None
+            loss.reason += f'; skipped to byte {resume}'
+        return resume, loss
+
+    def _follows(self, buf, pos: int, data_end: int) -> bool:
+        """Whether a record plausibly starts at ``pos`` (or the data section ends there)."""
+        if pos == data_end:
+            return True
+        frame = self._frame(buf, pos, data_end)
+        return frame is not None and (frame[0] != Opcode.CHUNK
+                                      or _chunk_header_ok(buf, pos, data_end))
 
     def _accept(self, records: list, offset: int, with_messages: bool) -> Iterator:
         orphans: dict[int, int] = {}
@@ -451,28 +546,67 @@ def _why(error: Exception) -> str:
     return str(error) or type(error).__name__
 
 
+def _header_end(buf, pos: int, size: int) -> int | None:
+    """Return where the chunk at ``pos`` ends by its header's records length, or None.
+
+    None when the header is unreadable (cut off, a compression name no writer
+    uses); the end may lie past ``size``. The record's own length is not looked at.
+    """
+    name_at = pos + _RECORD.size + _CHUNK_HEAD.size
+    if name_at > size:
+        return None
+    name_length = _CHUNK_HEAD.unpack_from(buf, pos + _RECORD.size)[4]
+    length_at = name_at + name_length
+    if name_length > 4 or length_at + 8 > size:
+        return None
+    if bytes(buf[name_at:length_at]) not in _COMPRESSIONS:
+        return None
+    return length_at + 8 + struct.unpack_from('<Q', buf, length_at)[0]
+
+
 def _chunk_header_ok(buf, pos: int, size: int) -> bool:
     """Whether ``pos`` holds a self-consistent chunk header (its length fields agree)."""
+    return buf[pos] == Opcode.CHUNK and _looks_like_chunk(buf, pos, size)
+
+
+def _looks_like_chunk(buf, pos: int, size: int) -> bool:
+    """Whether the record at ``pos``, whatever its opcode, holds a self-consistent chunk."""
+    end = _header_end(buf, pos, size)
+    if end is None:
+        return False
     head = pos + _RECORD.size
-    if buf[pos] != Opcode.CHUNK or head + _CHUNK_HEAD.size > size:
-        return False
     _, length = _RECORD.unpack_from(buf, pos)
-    start, end, uncompressed, _, name_length = _CHUNK_HEAD.unpack_from(buf, head)
-    name_at = head + _CHUNK_HEAD.size
-    if start > end or name_length > 4 or name_at + name_length + 8 > size:
-        return False
-    if bytes(buf[name_at:name_at + name_length]) not in _COMPRESSIONS:
-        return False
-    (records_length,) = struct.unpack_from('<Q', buf, name_at + name_length)
+    start, stop, uncompressed, _, name_length = _CHUNK_HEAD.unpack_from(buf, head)
+    records_length = end - (head + _CHUNK_HEAD.size + name_length + 8)
     # An 8-byte length equal to the record length less the header is no accident;
     # an empty chunk (all zeros would pass) holds nothing worth resuming at.
-    return (records_length > 0
-            and records_length == length - _CHUNK_HEAD.size - name_length - 8
+    return (start <= stop and records_length > 0 and end == head + length
             and (name_length or uncompressed == records_length))
 
 
-def _chunk_records(body: bytes) -> list:
-    """Decode one chunk record's body into its records; DECODE_ERRORS if it is damaged."""
+def _chunk_at(buf, pos: int, end: int) -> list | None:
+    """Decode the chunk at ``pos`` as ending at ``end``; None if it is damaged read so.
+
+    Its records length is taken to be what fits (whatever the header says), and
+    compressed data must end exactly there: decompressors ignore trailing bytes.
+    """
+    if _header_end(buf, pos, end) is None:
+        return None
+    head = pos + _RECORD.size
+    length_at = head + _CHUNK_HEAD.size + _CHUNK_HEAD.unpack_from(buf, head)[4]
+    body = bytearray(buf[head:end])
+    struct.pack_into('<Q', body, length_at - head, end - length_at - 8)
+    try:
+        return _chunk_records(bytes(body), exact=True)
+    except DECODE_ERRORS:
+        return None
+
+
+def _chunk_records(body: bytes, exact: bool = False) -> list:
+    """Decode one chunk record's body into its records; DECODE_ERRORS if it is damaged.
+
+    ``exact``: compressed data followed by other bytes is damage too.
+    """
     stream = _Exact(body)
     chunk = Chunk.read(stream)
     if chunk.compression.encode() not in _COMPRESSIONS:
@@ -491,6 +625,13 @@ def _chunk_records(body: bytes) -> list:
         data = chunk.data
     if len(data) != chunk.uncompressed_size:
         raise McapError(f'decompressed to {len(data)} bytes, not {chunk.uncompressed_size}')
+    if exact and chunk.compression:
+        # Decompressed within bounds already: this pass makes no more of it.
+        stream = (zstandard.ZstdDecompressor().decompressobj() if chunk.compression == 'zstd'
+                  else LZ4FrameDecompressor())
+        stream.decompress(chunk.data)
+        if not stream.eof or stream.unused_data:
+            raise McapError('the compressed data ends before the chunk does')
     if chunk.uncompressed_crc:
         computed = zlib.crc32(data)
         if computed != chunk.uncompressed_crc:

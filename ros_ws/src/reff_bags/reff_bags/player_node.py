@@ -11,7 +11,10 @@ the recorded timing), ``loop``, ``start_offset`` (seconds into the bag),
 time (the recorded ``/clock`` topic is then not replayed). A damaged chunk of a
 bag is skipped (a warning says what it lost, as it is met) and playing goes on
 with the next intact one; at the end the node says what was lost and exits
-non-zero.
+non-zero. With ``loop`` a damaged bag is played over and over, its damaged
+chunks skipped on every pass: each loss is warned about once (on the first pass
+that meets it), each pass ends with a line saying what it played and skipped,
+and on Ctrl-C the node says what was lost and exits non-zero.
 
     reff_play BAG [--rate 2] [--loop] [--start-offset 5] [--remap /scan:=/scan/obstacles]
     ros2 run reff_bags player_node --ros-args -p bag:=bags/run1
@@ -30,6 +33,7 @@ from rclpy.qos import ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from reff_bags.bag_reader import BagReader
+from reff_bags.mcap_scan import summarise
 from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import playback_profile
 from reff_reward import qos
@@ -106,6 +110,9 @@ class PlayerNode(Node):
         self._clock_publisher = (self.create_publisher(Clock, CLOCK_TOPIC, qos.RELIABLE)
                                  if self.publish_clock else None)
         self.published = 0
+        self.passes = 0
+        """Passes played to the end."""
+        self._warned: set[tuple[Path, int]] = set()
         self.get_logger().info(
             f'playing {self.bag}: {len(self._topic_publishers)} topics at {self.rate:g}x'
             + (', looping' if self.loop else ''))
@@ -127,36 +134,62 @@ class PlayerNode(Node):
         self.get_logger().warning(f'playing without subscribers on {", ".join(lonely)}')
 
     def play(self) -> int:
-        """Play the bag (repeatedly with ``loop``); return 0, or 1 if it is damaged."""
+        """Play the bag (repeatedly with ``loop``); return 0, or 1 if it is damaged.
+
+        With ``loop`` a damaged bag loops too, until Ctrl-C; a pass that plays no
+        message (nothing intact, or ``start_offset`` past the end) ends the loop.
+        """
         if self.delay:
             self._sleep_until(time.monotonic() + self.delay)
         if self.wait_for_subscribers:
             self._wait_for_subscribers()
-        while rclpy.ok():
-            self._play_once()
-            if self.reader.damage:
-                self.get_logger().error(f'played {self.published} messages; '
-                                        f'{self.reader.damage}')
-                return 1
-            if not self.loop:
-                break
+        damage = None
+        try:
+            while rclpy.ok():
+                before = self.published
+                self._play_once()
+                if not rclpy.ok():
+                    damage = damage or self.reader.damage
+                    break
+                self.passes += 1
+                damage = self.reader.damage or damage
+                if not self.loop:
+                    break
+                played = self.published - before
+                losses = self.reader.losses
+                skipped = (f', skipped what is damaged ({summarise(losses)})'
+                           if any(loss.lost_data for loss in losses) else '')
+                self.get_logger().info(
+                    f'pass {self.passes}: played {played} messages{skipped}'
+                    + ('; starting over' if played else '; nothing to play: not looping'))
+                if not played:
+                    break
+        except KeyboardInterrupt:
+            damage = damage or self.reader.damage
+            if not damage:
+                raise
+        if damage:
+            passes = (f' in {self.passes} pass{"" if self.passes == 1 else "es"}'
+                      if self.loop else '')
+            self.get_logger().error(f'played {self.published} messages{passes}; {damage}')
+            return 1
         self.get_logger().info(f'played {self.published} messages')
         return 0
 
-    def _report_losses(self, reported: int) -> int:
-        losses = self.reader.losses
-        for loss in losses[reported:]:
-            self.get_logger().warning(f'{loss.path.name}: {loss.describe()}; playing on')
-        return len(losses)
+    def _report_losses(self) -> None:
+        """Warn about each loss as it is met, once in all passes (every pass meets it)."""
+        for loss in self.reader.losses:
+            if (loss.path, loss.offset) not in self._warned:
+                self._warned.add((loss.path, loss.offset))
+                self.get_logger().warning(f'{loss.path.name}: {loss.describe()}; playing on')
 
     def _play_once(self) -> None:
         first_ns = None
         start_wall = time.monotonic()
         offset_ns = int(self.start_offset * 1e9)
         last_clock = -1
-        reported = 0
         for message in self.reader.messages(set(self._topic_publishers)):
-            reported = self._report_losses(reported)
+            self._report_losses()
             if first_ns is None:
                 first_ns = message.log_time_ns
             bag_ns = message.log_time_ns - first_ns
@@ -170,7 +203,7 @@ class PlayerNode(Node):
             self.published += 1
             if not rclpy.ok():
                 return
-        self._report_losses(reported)
+        self._report_losses()
 
 
 def run_player(args: list[str] | None = None,
