@@ -56,6 +56,7 @@ bench: $(STAMP)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
 	$(VPY) bench/bench_reward_core.py
 	$(VPY) bench/bench_sim.py
+	$(VPY) bench/bench_point_dynamics.py
 	$(VPY) bench/bench_nodes.py
 	$(VPY) bench/bench_bags.py
 	$(VPY) bench/bench_train.py

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from reff_sim.lidar import lidar_bearings, natural_lidar, pseudo_lidar
-from reff_sim.point_robot import GRAVITY, PointRobot, PointRobotConfig
+from reff_sim.point_robot import GRAVITY, PointRobot, PointRobotConfig, ROBOT_MODELS
 from reff_sim.pybullet_world import category_group, PyBulletWorld
 
 
@@ -47,8 +47,9 @@ def drive(robot, world, throttle, steering, steps):
         robot.sense()
 
 
-def test_robot_at_rest_feels_gravity_and_reads_its_heading(world):
-    robot = PointRobot(world)
+@pytest.mark.parametrize('model', ROBOT_MODELS)
+def test_robot_at_rest_feels_gravity_and_reads_its_heading(world, model):
+    robot = PointRobot(world, model=model)
     robot.reset(0.0, 0.0, math.pi / 2)
     drive(robot, world, 0.0, 0.0, 3)
     sensors = robot.sensors()
@@ -59,7 +60,8 @@ def test_robot_at_rest_feels_gravity_and_reads_its_heading(world):
 
 
 def test_full_throttle_reaches_top_speed_and_the_response_is_linear(world):
-    robot = PointRobot(world)
+    # The first-order model's; upstream's saturates (tests/test_point_dynamics.py).
+    robot = PointRobot(world, model='first_order')
     for throttle in (1.0, 0.5, 0.04):
         robot.reset(0.0, 0.0, 0.0)
         drive(robot, world, throttle, 0.0, 100)
@@ -69,15 +71,16 @@ def test_full_throttle_reaches_top_speed_and_the_response_is_linear(world):
 
 
 def test_steering_has_no_dead_zone(world):
-    robot = PointRobot(world)
+    robot = PointRobot(world, model='first_order')
     for steering in (1.0, 0.05):
         robot.reset(0.0, 0.0, 0.0)
         drive(robot, world, 0.0, steering, 50)
         assert robot.sensors()[8] == pytest.approx(3.0 * steering, rel=0.01)
 
 
-def test_a_fixed_obstacle_stops_the_robot(world):
-    robot = PointRobot(world)
+@pytest.mark.parametrize('model', ROBOT_MODELS)
+def test_a_fixed_obstacle_stops_the_robot(world, model):
+    robot = PointRobot(world, model=model)
     wall = world.add_body('box', [0.05, 1.0, 0.2], 0.1, 0.0, category_group(0), solid=True)
     world.set_pose(wall, 0.5, 0.0, 0.1, 0.0)
     robot.reset(0.0, 0.0, 0.0)
@@ -86,8 +89,9 @@ def test_a_fixed_obstacle_stops_the_robot(world):
     assert wall in world.touching(robot.body)
 
 
-def test_a_pushable_object_moves_when_hit(world):
-    robot = PointRobot(world)
+@pytest.mark.parametrize('model', ROBOT_MODELS)
+def test_a_pushable_object_moves_when_hit(world, model):
+    robot = PointRobot(world, model=model)
     vase = world.add_body('box', [0.1, 0.1, 0.1], 0.1, 0.05, category_group(0), solid=True)
     world.set_pose(vase, 0.5, 0.0, 0.1, 0.0)
     robot.reset(0.0, 0.0, 0.0)
@@ -96,7 +100,8 @@ def test_a_pushable_object_moves_when_hit(world):
 
 
 @pytest.mark.parametrize('bad', [{'max_speed': 0.0}, {'speed_tau': -1.0},
-                                 {'radius': float('nan')}])
+                                 {'radius': float('nan')}, {'mass': 0.0},
+                                 {'com_offset': -0.01}, {'substeps': 0}])
 def test_bad_robot_config(bad):
     with pytest.raises(ValueError):
         PointRobotConfig(**bad)

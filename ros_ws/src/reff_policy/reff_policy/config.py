@@ -60,6 +60,10 @@ class TrainConfig:
     """Goal loss / recovery reward (reff)."""
     tau: float = 0.1
     """Algorithm 2's threshold (reff)."""
+    robot_model: str = 'upstream'
+    """Robot dynamics: 'upstream' (Safety-Gymnasium's Point, the paper's: the force saturates
+    at |throttle| >= 0.05, no sideways grip, a chattering yaw servo) or 'first_order' (our
+    earlier velocity model, on which the results before it were trained)."""
     reward_mode: str = 'sparse'
     """Extrinsic reward: 'sparse' (K = 25, x10; the paper's) or 'dense'."""
     fade_mode: str = 'render'
@@ -100,6 +104,9 @@ class TrainConfig:
                 raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')
         if self.gym_env and self.method not in ('ppo', 'ppo_ent'):
             raise ValueError('gym_env runs plain PPO: use method ppo or ppo_ent')
+        if self.robot_model not in ('upstream', 'first_order'):
+            raise ValueError(f"robot_model must be 'upstream' or 'first_order', got "
+                             f'{self.robot_model!r}')
         if self.reward_mode not in ('sparse', 'dense'):
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
         if self.fade_mode not in ('render', 'lidar'):

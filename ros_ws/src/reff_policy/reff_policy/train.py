@@ -69,6 +69,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             env = gymnasium.wrappers.RescaleAction(gymnasium.make(config.gym_env), -1.0, 1.0)
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
+                             robot_model=config.robot_model,
                              reward_mode=config.reward_mode, fade_mode=config.fade_mode)
         if baseline is not None and baseline.goals is not None:
             env = BehaviourGoalWrapper(env, baseline.goals)

@@ -7,6 +7,10 @@ limited to 1000 steps. The fading ids take ``fade_mode`` ('render', their defaul
 fades in the picture only, as upstream's; 'lidar': from its LiDAR too), e.g.
 ``gymnasium.make('reff/Fading1-v0', fade_mode='lidar')``.
 
+Every id takes ``robot_model``: 'upstream' (the default, Safety-Gymnasium's Point dynamics)
+or 'first_order' (our earlier velocity model), e.g. ``gymnasium.make('reff/Navigation1-v0',
+robot_model='first_order')``.
+
 Numba's cache for the simulator's kernels (:mod:`reff_sim.lidar`) is keyed, like
 reff_reward's, to the sources of both packages (:mod:`reff_reward.kernel_cache`); it is
 configured here before any of them is imported.
@@ -24,7 +28,7 @@ ENV_IDS = []
 for _task in TASKS:
     for _level in LEVELS:
         _env_id = f'reff/{_task.capitalize()}{_level}-v0'
-        _kwargs = {'task': _task, 'level': _level}
+        _kwargs = {'task': _task, 'level': _level, 'robot_model': 'upstream'}
         if _task == 'fading':
             # Upstream's (and the paper's) fade: the picture only; 'lidar' hides the goal too.
             _kwargs['fade_mode'] = 'render'

@@ -10,7 +10,9 @@ Observation (float32): the 12 agent sensors (accelerometer, velocimeter, gyro,
 magnetometer; see :mod:`reff_sim.point_robot`), then one LiDAR vector of
 ``num_bins`` vicinities per category in ``spec.categories`` order (for
 navigation1: buttons, goal, hazards, gremlins). Action: (throttle, steering) in
-[-1, 1]^2.
+[-1, 1]^2. ``robot_model`` picks the robot's dynamics (:mod:`reff_sim.point_robot`):
+``upstream``, the default, Safety-Gymnasium's Point (the force saturates at |throttle| >=
+0.05, no sideways grip, a chattering yaw servo), or ``first_order``, our earlier model.
 
 Reward (``reward_mode``):
 
@@ -63,7 +65,7 @@ from gymnasium import spaces
 import numpy as np
 
 from reff_sim.lidar import lidar_bearings, LIDAR_TYPES, natural_lidar, pseudo_lidar
-from reff_sim.point_robot import PointRobot, PointRobotConfig, SENSOR_LIMITS
+from reff_sim.point_robot import PointRobot, PointRobotConfig, ROBOT_MODELS, SENSOR_LIMITS
 from reff_sim.pybullet_world import category_group, PyBulletWorld
 from reff_sim.rendering import render_top_down
 from reff_sim.tasks import (
@@ -86,7 +88,7 @@ class PointTaskEnv(gymnasium.Env):
                  sparse_every: int = 25, sparse_scale: float = 10.0, goal_bonus: float = 1.0,
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, robot_model: str = 'upstream') -> None:
         """Build the world of ``task`` at ``level``; see the module docstring for the rest."""
         self.spec_task = task_spec(task, level)
         if lidar_type not in LIDAR_TYPES:
@@ -105,6 +107,8 @@ class PointTaskEnv(gymnasium.Env):
             raise ValueError(f'unknown fade_mode {fade_mode!r}; choose one of {FADE_MODES}')
         if render_mode not in (None, 'rgb_array'):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if robot_model not in ROBOT_MODELS:
+            raise ValueError(f'unknown robot_model {robot_model!r}; choose one of {ROBOT_MODELS}')
         self.lidar_type = lidar_type
         self.num_bins = num_bins
         self.max_dist = float(max_dist)
@@ -129,7 +133,7 @@ class PointTaskEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
 
         self.world = PyBulletWorld(dt=0.02)
-        self.robot = PointRobot(self.world, robot)
+        self.robot = PointRobot(self.world, robot, robot_model)
         self._build_world()
         self._lidar = np.zeros((len(self.categories), num_bins))
         self._steps = 0

@@ -1,28 +1,48 @@
 """
 The Point robot: a planar disc driven by (throttle, steering) in [-1, 1]^2.
 
-The dynamics are a first-order velocity model of the same scale as
-Safety-Gymnasium's Point, without its quirks (force saturating at |a0| >= 0.05,
-a steering dead zone, a bang-bang yaw servo that aliases the gyro):
+Two dynamics models (``ROBOT_MODELS``):
 
-* forward speed tracks ``max_speed * a0`` with time constant ``speed_tau``;
-* yaw rate tracks ``max_yaw_rate * a1`` with time constant ``yaw_tau``;
-* sideways speed (after a collision or a turn) decays with ``grip_tau``.
+* ``upstream`` (the default): Safety-Gymnasium's Point, solved as its MuJoCo model is.
+  The body (a 0.1 m sphere and a 0.05 m "arrow" box 0.1 m ahead, density 1: 5.19 g,
+  centre of mass 19 mm ahead of the body origin) slides freely in x and y and turns
+  about z, with viscous damping on each (0.01 N s/m, 0.005 N m s) and no friction,
+  so it skids when it turns. Throttle is a force ``gear * clip(a0, +-force_limit)``
+  along the heading (0.3 * 0.05 N: it saturates at |a0| >= 0.05, terminal speed
+  1.5 m/s, v ~ 30 a0 below); steering is a velocity servo, torque ``gear *
+  clip(servo_gain * (a1 - gear * yaw_rate), +-force_limit)``, which is unstable at
+  upstream's 2 ms substep and chatters (hence a dead zone near a1 = 0, 0.78 rad/s at
+  0.3 and 3.0 at 1.0). Each 0.02 s step runs ``substeps`` (10) semi-implicit Euler
+  substeps of 2 ms with the damping implicit, MuJoCo's Euler integrator, from the
+  end-of-step velocity; the step's mean velocity goes to PyBullet so that the pose
+  lands where upstream's would and collisions are PyBullet's. What a contact changes
+  in PyBullet's velocity over a step is added to the model's state.
+* ``first_order``: our earlier model, of the same scale without those quirks:
+  forward speed tracks ``max_speed * a0`` with time constant ``speed_tau``, yaw rate
+  tracks ``max_yaw_rate * a1`` with ``yaw_tau``, sideways speed decays with
+  ``grip_tau``; each step reads PyBullet's velocity back and applies the model to it.
 
-Each step reads the robot's actual velocity back from PyBullet, applies the model
-to it and hands the result to the physics, so collisions (a fixed button, a moving
-gremlin, a pushed vase) change the robot's motion for real. Defaults: top speed
-1.5 m/s, yaw rate 3 rad/s, 0.25 s / 0.1 s / 0.05 s time constants.
+``max_speed`` (1.5 m/s) and ``max_yaw_rate`` (3 rad/s) are also the scale of
+``cmd_vel``: linear.x = a0 * max_speed, angular.z = a1 * max_yaw_rate, both ways, so a
+command is the action exactly. They are the top speed and yaw rate of both models
+(upstream's are gear * force_limit / damping = 1.5 and 3.0); under ``upstream`` the
+speed reached is not linear in the command (see the README's simulator section).
 
 Sensors, 12 values in the body frame (x forward, y left, z up; REP 103):
 accelerometer (m/s^2, gravity included, so +9.81 on z at rest), velocimeter
 (m/s), gyroscope (rad/s), magnetometer (a fixed world field ``(0, -0.5, 0)``
-rotated into the body frame, a heading compass as upstream's).
+rotated into the body frame, a heading compass as upstream's). Under ``upstream``
+they are read at the end of the step as MuJoCo reads them: the velocity of the body
+origin, the yaw rate of the last substep (so the servo's chatter aliases the gyro:
+driving straight it reads a constant +-0.476 rad/s), and the acceleration the forces
+give at that state (plus what a contact changed over the step, divided by dt).
+Under ``first_order`` the accelerometer is the change of velocity over the step.
 """
 
 from dataclasses import dataclass
 import math
 
+import numba
 import numpy as np
 
 from reff_sim.pybullet_world import PyBulletWorld, ROBOT_GROUP
@@ -32,62 +52,165 @@ MAGNETIC_FIELD = (0.0, -0.5, 0.0)
 SENSOR_LIMITS = tuple(np.repeat([16.0 * GRAVITY, 10.0, 20.0, 1.0], 3).tolist())
 """Each sensor saturates at these magnitudes (a 16 g accelerometer; the others are never
 reached by the Point robot): collisions can briefly demand more acceleration."""
+ROBOT_MODELS = ('upstream', 'first_order')
+"""The dynamics models: Safety-Gymnasium's Point (the default) or our first-order one."""
+
+# Upstream's body at density 1: a sphere of radius 0.1 and a box of half-size 0.05
+# centred 0.1 m ahead of the body origin.
+_SPHERE_MASS = 4.0 / 3.0 * math.pi * 0.1 ** 3
+_ARROW_MASS = 0.1 ** 3
+_MASS = _SPHERE_MASS + _ARROW_MASS
+_COM_OFFSET = _ARROW_MASS * 0.1 / _MASS
+_YAW_INERTIA = (0.4 * _SPHERE_MASS * 0.1 ** 2 + _SPHERE_MASS * _COM_OFFSET ** 2
+                + _ARROW_MASS * 0.1 ** 2 / 6.0 + _ARROW_MASS * (0.1 - _COM_OFFSET) ** 2)
 
 
 @dataclass(frozen=True)
 class PointRobotConfig:
-    """The Point robot's size and dynamics."""
+    """The Point robot's size and the parameters of both dynamics models."""
 
     radius: float = 0.1
     """Body radius in metres (upstream's sphere)."""
     height: float = 0.1
     """Height of the body centre above the floor, metres."""
     max_speed: float = 1.5
-    """Forward speed at full throttle, m/s."""
+    """Forward speed at full throttle, m/s; the cmd_vel scale of linear.x."""
     max_yaw_rate: float = 3.0
-    """Yaw rate at full steering, rad/s."""
+    """Yaw rate at full steering, rad/s; the cmd_vel scale of angular.z."""
     speed_tau: float = 0.25
-    """Time constant of the forward speed, s."""
+    """first_order: time constant of the forward speed, s."""
     yaw_tau: float = 0.1
-    """Time constant of the yaw rate, s."""
+    """first_order: time constant of the yaw rate, s."""
     grip_tau: float = 0.05
-    """Time constant with which sideways speed dies out, s."""
+    """first_order: time constant with which sideways speed dies out, s."""
+    mass: float = _MASS
+    """upstream: mass, kg (5.19 g)."""
+    com_offset: float = _COM_OFFSET
+    """upstream: centre of mass ahead of the body origin, m."""
+    yaw_inertia: float = _YAW_INERTIA
+    """upstream: moment of inertia about the vertical through the centre of mass, kg m^2."""
+    gear: float = 0.3
+    """upstream: gear of both actuators."""
+    force_limit: float = 0.05
+    """upstream: both actuators' force range (before the gear)."""
+    servo_gain: float = 1.0
+    """upstream: the yaw velocity servo's kv."""
+    damping: float = 0.01
+    """upstream: viscous damping of the x and y slides, N s/m."""
+    yaw_damping: float = 0.005
+    """upstream: viscous damping of the yaw hinge, N m s."""
+    substeps: int = 10
+    """upstream: physics substeps per 0.02 s step (MuJoCo's 2 ms timestep)."""
 
     def __post_init__(self) -> None:
         for name in ('radius', 'height', 'max_speed', 'max_yaw_rate', 'speed_tau', 'yaw_tau',
-                     'grip_tau'):
+                     'grip_tau', 'mass', 'yaw_inertia', 'gear', 'force_limit', 'servo_gain',
+                     'damping', 'yaw_damping'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be positive and finite, got {value!r}')
+        if not (math.isfinite(self.com_offset) and self.com_offset >= 0.0):
+            raise ValueError(f'com_offset must be >= 0 and finite, got {self.com_offset!r}')
+        if not (isinstance(self.substeps, int) and self.substeps >= 1):
+            raise ValueError(f'substeps must be an integer >= 1, got {self.substeps!r}')
+
+
+@numba.njit(cache=True)
+def _upstream_accelerations(cos, sin, vx, vy, yaw_rate, push, steering, mass, moment,
+                            inertia, gear, limit, servo_gain, damping, yaw_damping):  # noqa
+    """Return (ax, ay, yaw acceleration) of upstream's Point at this state.
+
+    The coordinates are MuJoCo's: x, y of the body origin and the yaw. ``mass`` and
+    ``inertia`` are the mass matrix's diagonal (implicit damping adds h * damping to
+    them), ``moment`` = mass * com_offset couples the slides to the turn.
+    """
+    torque = gear * min(limit, max(-limit, servo_gain * (steering - gear * yaw_rate)))
+    spin = moment * yaw_rate * yaw_rate  # what keeps the off-centre mass on its circle
+    fx = push * cos - damping * vx + spin * cos
+    fy = push * sin - damping * vy + spin * sin
+    fz = torque - yaw_damping * yaw_rate
+    coupling = moment / mass
+    alpha = (fz + coupling * (sin * fx - cos * fy)) / (inertia - moment * coupling)
+    return (fx + moment * sin * alpha) / mass, (fy - moment * cos * alpha) / mass, alpha
+
+
+@numba.njit(cache=True)
+def upstream_step(yaw, vx, vy, yaw_rate, throttle, steering, mass, com_offset,  # noqa
+                  yaw_inertia, gear, limit, servo_gain, damping, yaw_damping, dt, substeps):
+    """Advance upstream's Point by ``dt`` in ``substeps`` MuJoCo Euler substeps.
+
+    :returns: (dx, dy, dyaw) over the step, the world-frame velocity (vx, vy, yaw_rate)
+        at its end, and the acceleration (ax, ay) the forces give there (the sensor's).
+    """
+    h = dt / substeps
+    moment = mass * com_offset
+    inertia = yaw_inertia + moment * com_offset  # about the body origin
+    push = gear * min(limit, max(-limit, throttle))
+    x = y = turned = 0.0
+    for _ in range(substeps):
+        cos, sin = math.cos(yaw + turned), math.sin(yaw + turned)
+        ax, ay, alpha = _upstream_accelerations(
+            cos, sin, vx, vy, yaw_rate, push, steering, mass + h * damping, moment,
+            inertia + h * yaw_damping, gear, limit, servo_gain, damping, yaw_damping)
+        vx += h * ax
+        vy += h * ay
+        yaw_rate += h * alpha
+        x += h * vx
+        y += h * vy
+        turned += h * yaw_rate
+    cos, sin = math.cos(yaw + turned), math.sin(yaw + turned)
+    ax, ay, _ = _upstream_accelerations(cos, sin, vx, vy, yaw_rate, push, steering, mass,
+                                        moment, inertia, gear, limit, servo_gain, damping,
+                                        yaw_damping)
+    return x, y, turned, vx, vy, yaw_rate, ax, ay
 
 
 class PointRobot:
     """The robot body in a :class:`PyBulletWorld`, its dynamics and its sensors."""
 
-    def __init__(self, world: PyBulletWorld, config: PointRobotConfig = PointRobotConfig()
-                 ) -> None:
-        """Create the robot's body in ``world``."""
+    def __init__(self, world: PyBulletWorld, config: PointRobotConfig = PointRobotConfig(),
+                 model: str = 'upstream') -> None:
+        """Create the robot's body in ``world``, moved by dynamics ``model``."""
+        if model not in ROBOT_MODELS:
+            raise ValueError(f'unknown robot model {model!r}; choose one of {ROBOT_MODELS}')
         self.world = world
         self.config = config
+        self.model = model
         self.body = world.add_body('cylinder', [config.radius, 2.0 * config.height],
                                    config.height, mass=1.0, group=ROBOT_GROUP, solid=True,
                                    seen_by_rays=False)
         self._speed_gain = 1.0 - math.exp(-world.dt / config.speed_tau)
         self._yaw_gain = 1.0 - math.exp(-world.dt / config.yaw_tau)
         self._grip_gain = 1.0 - math.exp(-world.dt / config.grip_tau)
+        self._upstream = (config.mass, config.com_offset, config.yaw_inertia, config.gear,
+                          config.force_limit, config.servo_gain, config.damping,
+                          config.yaw_damping, world.dt, config.substeps)
         self.x = self.y = self.yaw = 0.0
         self._velocity = (0.0, 0.0, 0.0)
         self._acceleration = (0.0, 0.0)
+        # upstream: the velocity handed to PyBullet, and the model's state at the step's end.
+        self._commanded = (0.0, 0.0, 0.0)
+        self._end_velocity = (0.0, 0.0, 0.0)
+        self._end_acceleration = (0.0, 0.0)
 
     def reset(self, x: float, y: float, yaw: float) -> None:
         """Place the robot at rest."""
         self.world.set_pose(self.body, x, y, self.config.height, yaw)
         self.x, self.y, self.yaw = x, y, yaw
-        self._velocity = (0.0, 0.0, 0.0)
-        self._acceleration = (0.0, 0.0)
+        self._velocity = self._commanded = self._end_velocity = (0.0, 0.0, 0.0)
+        self._acceleration = self._end_acceleration = (0.0, 0.0)
 
     def apply_action(self, throttle: float, steering: float) -> None:
         """Set the velocity for the coming physics step from the action and the current motion."""
+        if self.model == 'upstream':
+            dx, dy, turned, vx, vy, yaw_rate, ax, ay = upstream_step(
+                self.yaw, *self._velocity, throttle, steering, *self._upstream)
+            dt = self.world.dt
+            self._commanded = (dx / dt, dy / dt, turned / dt)
+            self._end_velocity = (vx, vy, yaw_rate)
+            self._end_acceleration = (ax, ay)
+            self.world.set_velocity(self.body, *self._commanded)
+            return
         vx, vy, yaw_rate = self.world.velocity(self.body)
         cos, sin = math.cos(self.yaw), math.sin(self.yaw)
         forward = cos * vx + sin * vy
@@ -104,6 +227,13 @@ class PointRobot:
         self.x, self.y, self.yaw = self.world.pose(self.body)
         velocity = self.world.velocity(self.body)
         dt = self.world.dt
+        if self.model == 'upstream':
+            # A contact changed PyBullet's velocity by this much over the step.
+            change = [v - c for v, c in zip(velocity, self._commanded)]
+            self._velocity = tuple(v + d for v, d in zip(self._end_velocity, change))
+            self._acceleration = (self._end_acceleration[0] + change[0] / dt,
+                                  self._end_acceleration[1] + change[1] / dt)
+            return
         self._acceleration = ((velocity[0] - self._velocity[0]) / dt,
                               (velocity[1] - self._velocity[1]) / dt)
         self._velocity = velocity

@@ -7,7 +7,9 @@ is the unit vector to the goal plus a repulsion from each costly object closer
 than ``influence`` (hazards and risk areas, gremlins / robots, the other buttons
 or machines), falling off as 1 / distance^2; the robot steers toward it in
 proportion to the heading error and drives forward by its cosine (never
-backward), slower near the goal.
+backward), slower near the goal. Under the upstream robot model the throttle is scaled into
+its force range (|a0| < 0.05), where the speed it settles at is proportional to it (30 a0
+m/s); above that every throttle drives at the top speed and the planner overshoots.
 """
 
 import math
@@ -46,6 +48,8 @@ def planner_action(env: PointTaskEnv) -> np.ndarray:
     error = (error + math.pi) % (2 * math.pi) - math.pi
     steering = max(-1.0, min(1.0, STEER_GAIN * error))
     throttle = max(0.0, math.cos(error)) * min(1.0, 0.4 + distance)
+    if robot.model == 'upstream':
+        throttle *= robot.config.force_limit  # a speed, not a saturated push
     return np.array([throttle, steering], dtype=np.float32)
 
 

@@ -29,7 +29,9 @@ in ``/diagnostics``, and an observation left unanswered for ``stall_timeout``
 seconds is published again. Otherwise a timer steps it at ``rate`` Hz with the
 latest ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
 ``cmd_vel_stamped``). Either way linear.x is in m/s and angular.z in rad/s,
-mapped to the action by the robot's top speed and yaw rate. Every stamp of a
+mapped to the action by the robot's top speed and yaw rate (1.5 m/s, 3 rad/s; under the
+default ``robot_model`` 'upstream' the speed reached is not proportional to the command,
+see :mod:`reff_sim.point_robot`). Every stamp of a
 start carries its session's tag (1 ns to 1 ms), so a leftover simulator's streams
 never pass for this one's. The ``reset`` service (std_srvs/Trigger) starts a
 new episode.
@@ -73,6 +75,7 @@ class SimNodeConfig:
     level: int
     seed: int
     rate: float
+    robot_model: str
     lidar_type: str
     num_bins: int
     max_dist: float
@@ -101,7 +104,8 @@ class SimNode(Node):
         super().__init__('sim_node', **kwargs)
         self.config = self._declare_parameters()
         config = self.config
-        self.env = PointTaskEnv(config.task, config.level, lidar_type=config.lidar_type,
+        self.env = PointTaskEnv(config.task, config.level, robot_model=config.robot_model,
+                                lidar_type=config.lidar_type,
                                 num_bins=config.num_bins, max_dist=config.max_dist,
                                 reward_mode=config.reward_mode, fade_mode=config.fade_mode)
         sensor_qos = qos.LOCKSTEP if config.lockstep else qos.SENSOR
@@ -157,6 +161,10 @@ class SimNode(Node):
             ('rate', 50.0, _descriptor('steps per second of wall time when not in lockstep',
                                        floating_point_range=[FloatingPointRange(
                                            from_value=0.1, to_value=10000.0)])),
+            ('robot_model', 'upstream', _descriptor(
+                "robot dynamics: 'upstream' (Safety-Gymnasium's Point: the force saturates at "
+                "|throttle| >= 0.05, no sideways grip, a chattering yaw servo) or 'first_order' "
+                '(our earlier velocity model)')),
             ('lidar_type', 'pseudo', _descriptor("'pseudo' (upstream formula) or 'natural'")),
             ('num_bins', 32, _descriptor('LiDAR bins per category', integer_range=[
                 IntegerRange(from_value=3, to_value=1024, step=1)])),

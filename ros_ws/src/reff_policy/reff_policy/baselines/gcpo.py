@@ -65,7 +65,8 @@ def make_gcpo(config) -> Baseline:
         from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv
         from reff_sim.scripted_planner import collect_demonstrations
 
-        env = PointTaskEnv(config.task, config.level, reward_mode=config.reward_mode,
+        env = PointTaskEnv(config.task, config.level, robot_model=config.robot_model,
+                           reward_mode=config.reward_mode,
                            fade_mode=config.fade_mode)
         try:
             # Layout seeds far from the training and evaluation ones.
