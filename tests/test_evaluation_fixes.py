@@ -159,3 +159,15 @@ def test_the_sparse_goal_bonus_is_paid_on_any_step_and_scaled_with_the_progress(
     # most 10 x top speed x 0.02 s (touching the button can push the robot back a little).
     assert abs(reward - 10.0) <= 10.0 * env.robot.config.max_speed * 0.02
     env.close()
+
+
+def test_a_checkpoint_is_evaluated_with_the_robot_it_was_trained_with():
+    from reff_policy.evaluate import make_task_env, trained_robot_model
+
+    # Checkpoints from before the option drove the first-order robot.
+    assert trained_robot_model({}) == 'first_order'
+    assert trained_robot_model({'config': json.dumps({'robot_model': 'upstream'})}) == 'upstream'
+    for model in ('first_order', 'upstream'):
+        env = make_task_env('navigation', 1, 10, 'render', model)
+        assert env.unwrapped.robot.model == model
+        env.close()

@@ -19,8 +19,9 @@ method, over all its checkpoints:
   update after which the value loss stays within 10% of its median over the
   last 10% of updates, or 'not reached' when the last update is still outside.
 
-Each checkpoint is evaluated with the fade it was trained with (its stored config's
-``fade_mode``; checkpoints from before that option faded the goal's LiDAR, so 'lidar').
+Each checkpoint is evaluated in the setting it was trained in: its stored config's
+``fade_mode`` and ``robot_model`` (checkpoints from before those options faded the
+goal's LiDAR and drove the first-order robot, so 'lidar' and 'first_order').
 
 Writes ``evaluation.json``, ``evaluation.md`` and PNG figures to ``--output``.
 """
@@ -56,11 +57,21 @@ def trained_fade_mode(extra: dict) -> str:
     return config.get('fade_mode', 'lidar')
 
 
-def make_task_env(task: str, level: int, max_steps: int, fade_mode: str) -> gymnasium.Env:
+def trained_robot_model(extra: dict) -> str:
+    """Return the ``robot_model`` a checkpoint was trained with (from its stored config).
+
+    Checkpoints written before the option existed drove the first-order robot.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    return config.get('robot_model', 'first_order')
+
+
+def make_task_env(task: str, level: int, max_steps: int, fade_mode: str,
+                  robot_model: str = 'upstream') -> gymnasium.Env:
     """Return the registered env of ``task`` at ``level`` (the fade applies to fading only)."""
     options = {'fade_mode': fade_mode} if task == 'fading' else {}
     return gymnasium.make(f'reff/{task.capitalize()}{level}-v0', max_episode_steps=max_steps,
-                          **options)
+                          robot_model=robot_model, **options)
 
 
 def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
@@ -73,8 +84,8 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     torch.set_num_threads(1)
     model, layout, extra = load_checkpoint(path)
     task, level = layout.task[:-1], int(layout.task[-1])
-    fade_mode = trained_fade_mode(extra)
-    envs = [make_task_env(task, level, max_steps, fade_mode)
+    fade_mode, robot_model = trained_fade_mode(extra), trained_robot_model(extra)
+    envs = [make_task_env(task, level, max_steps, fade_mode, robot_model)
             for _ in range(min(parallel, episodes))]
     base = envs[0].unwrapped
     core = EffectiveResistanceReward(
@@ -123,15 +134,15 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
 
 
 def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: int,
-                             max_steps: int = 1000, first_seed: int = EVALUATION_SEED
-                             ) -> list[float]:
+                             max_steps: int = 1000, first_seed: int = EVALUATION_SEED,
+                             robot_model: str = 'upstream') -> list[float]:
     """Return, per episode, the share of steps a random policy has the goal on the LiDAR.
 
     Episode k is laid out by seed ``first_seed + k`` (the evaluation's seeds by
     default) and acts uniformly in [-1, 1]^2 from a generator of the same seed, so
     the figures repeat exactly.
     """
-    env = make_task_env(task, level, max_steps, fade_mode)
+    env = make_task_env(task, level, max_steps, fade_mode, robot_model)
     shares = []
     for k in range(episodes):
         env.reset(seed=first_seed + k)
@@ -148,10 +159,11 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
     return shares
 
 
-def random_policy_key(checkpoint: Path) -> tuple[str, int, str]:
-    """Return what a random policy's figures depend on: the checkpoint's task, level, fade."""
+def random_policy_key(checkpoint: Path) -> tuple[str, int, str, str]:
+    """Return what a random policy's figures depend on: task, level, fade and robot."""
     _, layout, extra = load_checkpoint(checkpoint)
-    return layout.task[:-1], int(layout.task[-1]), trained_fade_mode(extra)
+    return (layout.task[:-1], int(layout.task[-1]), trained_fade_mode(extra),
+            trained_robot_model(extra))
 
 
 def loss_plateau(metrics_csv: Path) -> int | str | None:
@@ -273,7 +285,9 @@ def main(argv: list[str] | None = None) -> int:
             settings.append(random_policy_key(path))
             # One random-policy run per task and fade, however many checkpoints share it.
             if settings[-1] not in random_of:
-                random_of[settings[-1]] = random_policy_visibility(*settings[-1], args.episodes)
+                task, level, fade_mode, robot_model = settings[-1]
+                random_of[settings[-1]] = random_policy_visibility(
+                    task, level, fade_mode, args.episodes, robot_model=robot_model)
         randoms = [share for key in dict.fromkeys(settings) for share in random_of[key]]
         raw[method] = merged
         results[method] = dict(summarise(merged, randoms), checkpoints=len(paths),
