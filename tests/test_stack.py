@@ -205,3 +205,30 @@ def test_the_nodes_die_with_the_stack_however_it_ends(how):
     if how != signal.SIGKILL:
         # Asked to stop, the stack stops its nodes cleanly and says so.
         assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in ''.join(lines)
+
+
+def test_the_simulator_runs_the_robot_and_fade_a_checkpoint_was_trained_with(tmp_path):
+    import argparse
+    import json
+
+    from reff_policy.actor_critic import ActorCritic
+    from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+    from reff_policy.stack import node_commands
+
+    layout = ObservationLayout('fading1', ('goal', 'hazards', 'vases'), 32)
+    args = argparse.Namespace(task='fading', level=1, seed=0, rate=50.0, lockstep=True,
+                              max_episode_steps=None)
+
+    def sim_parameters(extra: dict, trained: bool = True) -> list[str]:
+        path = tmp_path / 'policy.pt'
+        save_checkpoint(path, ActorCritic(layout.size), layout, extra)
+        return node_commands(args, path, trained)['sim_node']
+
+    new = sim_parameters({'config': json.dumps({'robot_model': 'upstream',
+                                                'fade_mode': 'render'})})
+    assert 'robot_model:=upstream' in new and 'fade_mode:=render' in new
+    # Checkpoints from before the options: the first-order robot and the LiDAR fade.
+    old = sim_parameters({})
+    assert 'robot_model:=first_order' in old and 'fade_mode:=lidar' in old
+    # A random policy (no checkpoint given) runs the simulator's defaults.
+    assert not any(p.startswith(('robot_model', 'fade_mode')) for p in sim_parameters({}, False))

@@ -9,6 +9,7 @@ match its topics. Writes are atomic (a temporary file renamed into place).
 """
 
 from dataclasses import asdict, dataclass
+import json
 import os
 from pathlib import Path
 import tempfile
@@ -75,3 +76,21 @@ def load_checkpoint(path: Path) -> tuple[ActorCritic, ObservationLayout, dict]:
     model.load_state_dict(payload['state_dict'])
     model.eval()
     return model, layout, payload.get('extra', {})
+
+
+def trained_fade_mode(extra: dict) -> str:
+    """Return the ``fade_mode`` a checkpoint was trained with (from its stored config).
+
+    Checkpoints written before the option existed faded the goal's LiDAR: 'lidar'.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    return config.get('fade_mode', 'lidar')
+
+
+def trained_robot_model(extra: dict) -> str:
+    """Return the ``robot_model`` a checkpoint was trained with (from its stored config).
+
+    Checkpoints written before the option existed drove the first-order robot.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    return config.get('robot_model', 'first_order')

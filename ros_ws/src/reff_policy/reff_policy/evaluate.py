@@ -37,7 +37,7 @@ import numpy as np
 from scipy.stats import spearmanr
 import torch
 
-from reff_policy.checkpoint import load_checkpoint
+from reff_policy.checkpoint import load_checkpoint, trained_fade_mode, trained_robot_model
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
 import reff_sim  # noqa: F401  (registers the envs)
@@ -46,24 +46,6 @@ EVALUATION_SEED = 1_000_000
 """Evaluation episodes use seeds from here on, apart from any training seed."""
 NOT_REACHED = 'not reached'
 """:func:`loss_plateau` of a value loss that has not settled by the last update."""
-
-
-def trained_fade_mode(extra: dict) -> str:
-    """Return the ``fade_mode`` a checkpoint was trained with (from its stored config).
-
-    Checkpoints written before the option existed faded the goal's LiDAR: 'lidar'.
-    """
-    config = json.loads(extra.get('config') or '{}')
-    return config.get('fade_mode', 'lidar')
-
-
-def trained_robot_model(extra: dict) -> str:
-    """Return the ``robot_model`` a checkpoint was trained with (from its stored config).
-
-    Checkpoints written before the option existed drove the first-order robot.
-    """
-    config = json.loads(extra.get('config') or '{}')
-    return config.get('robot_model', 'first_order')
 
 
 def make_task_env(task: str, level: int, max_steps: int, fade_mode: str,

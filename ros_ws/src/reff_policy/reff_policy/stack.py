@@ -26,14 +26,20 @@ import threading
 import time
 
 from reff_policy.actor_critic import ActorCritic
-from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+from reff_policy.checkpoint import (
+    load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_robot_model)
 from reff_reward.discovery import PARENT_PID_VARIABLE
 from reff_reward.lockstep import new_session
 from reff_sim.tasks import task_spec
 
 
-def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[str]]:
-    """Return the command line of each node."""
+def node_commands(args: argparse.Namespace, checkpoint: Path,
+                  trained: bool = True) -> dict[str, list[str]]:
+    """Return the command line of each node.
+
+    With a ``trained`` checkpoint the simulator runs the robot and fade it was trained
+    with (a policy is only as good as the dynamics it learnt).
+    """
     spec = task_spec(args.task, args.level)
     lockstep = 'true' if args.lockstep else 'false'
     # One session name for the three nodes: reward_node and policy_node follow the
@@ -50,7 +56,8 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
     return {
         'sim_node': command('reff_sim.sim_node', dict({
             'task': args.task, 'level': str(args.level), 'seed': str(args.seed),
-            'rate': str(args.rate), 'lockstep': lockstep, 'session': session}, **({
+            'rate': str(args.rate), 'lockstep': lockstep, 'session': session},
+            **_trained_setting(checkpoint, trained), **({
                 'max_episode_steps': str(args.max_episode_steps)}
                 if getattr(args, 'max_episode_steps', None) else {}))),
         'reward_node': command('reff_reward.reward_node', {
@@ -61,6 +68,13 @@ def node_commands(args: argparse.Namespace, checkpoint: Path) -> dict[str, list[
             'session': session},
             **_training_parameters(args))),
     }
+
+
+def _trained_setting(checkpoint: Path, trained: bool) -> dict[str, str]:
+    if not trained:
+        return {}
+    _, _, extra = load_checkpoint(checkpoint)
+    return {'robot_model': trained_robot_model(extra), 'fade_mode': trained_fade_mode(extra)}
 
 
 def _training_parameters(args: argparse.Namespace) -> dict[str, str]:
@@ -229,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         processes = NodeProcesses()
         failed = None
         try:
-            start_stack(node_commands(args, checkpoint), processes=processes)
+            start_stack(node_commands(args, checkpoint, trained=args.checkpoint is not None),
+                        processes=processes)
             # The duration counts from a running stack: on a busy machine the policy
             # node's start (torch) can take longer than a short --duration.
             processes.wait_ready(['policy_node'], 300.0)
