@@ -14,14 +14,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from reff_policy.checkpoint import load_checkpoint
+from reff_policy.checkpoint import load_checkpoint, trained_fade_mode, trained_robot_model
 from reff_sim.point_env import PointTaskEnv
 
 
 def drive(checkpoint: Path, task: str, level: int, episodes: int, seed: int) -> dict:
     """Return the per-step means of one checkpoint over ``episodes`` layouts."""
-    model, _, _ = load_checkpoint(checkpoint)
-    env = PointTaskEnv(task, level)
+    model, _, extra = load_checkpoint(checkpoint)
+    # The robot and fade the policy was trained with (the results' runs: first-order, LiDAR).
+    env = PointTaskEnv(task, level, robot_model=trained_robot_model(extra),
+                       fade_mode=trained_fade_mode(extra))
     speed, throttle, turning, visible, lengths, successes = [], [], [], [], [], []
     for episode in range(episodes):
         observation, info = env.reset(seed=seed + episode)

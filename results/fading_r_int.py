@@ -29,9 +29,10 @@ def main() -> None:
     print(f'{"layout":>6} {"r_int sum, steps 1-149":>23} {"r_int at the loss":>18} '
           f'{"R_eff(0)":>9} {"R_eff(149)":>10}')
     for seed in range(args.layouts):
-        # The LiDAR-fade variant these results came from (the default fades the picture only).
-        env = EffectiveResistanceRewardWrapper(gymnasium.make('reff/Fading1-v0',
-                                                              fade_mode='lidar'))
+        # The setting these results came from: the LiDAR fade and the first-order robot
+        # (the defaults fade the picture only and drive upstream's Point).
+        env = EffectiveResistanceRewardWrapper(gymnasium.make(
+            'reff/Fading1-v0', fade_mode='lidar', robot_model='first_order'))
         _, info = env.reset(seed=seed)
         start, total, loss, before = info['r_eff'], 0.0, 0.0, float('nan')
         for step in range(1, 201):
