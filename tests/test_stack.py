@@ -22,7 +22,7 @@ from sensor_msgs.msg import LaserScan
 
 from reff_reward import qos
 from reff_reward.conversions import read_record
-from reff_reward.lockstep import session_tag
+from reff_reward.lockstep import in_session
 from reff_reward.reward_node import RewardNode
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
@@ -61,15 +61,16 @@ def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
         # One simulator session: every record names it and every stamp carries its tag.
         sessions = {r['session'] for r in steps}
         assert len(sessions) == 1, sessions
-        tag = session_tag(sessions.pop())
-        assert all(s % 1000 == tag for s in record_stamps)
+        session = sessions.pop()
+        assert all(in_session(s, session) for s in record_stamps)
         # Simulated time: one 20 ms tick per step (a reset takes one too).
         assert all((b - a) % 20_000_000 == 0 and b > a
                    for a, b in zip(record_stamps, record_stamps[1:]))
         # reward_node answers the simulator's observations, in order, each once.
         reward_stamps = [stamp(m) for m in rewards]
         assert reward_stamps == sorted(set(reward_stamps))
-        heard = [s for s in reward_stamps if s >= record_stamps[0]]
+        # (The probe heard the records from its start until it stopped listening.)
+        heard = [s for s in reward_stamps if record_stamps[0] <= s <= record_stamps[-1]]
         assert len(heard) >= 20 and set(heard) <= set(record_stamps)
         for message in rewards:
             r_eff, r_int, kappa = message.vector.x, message.vector.y, message.vector.z
