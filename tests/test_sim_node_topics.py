@@ -22,7 +22,7 @@ from visualization_msgs.msg import MarkerArray
 
 from reff_reward import qos
 from reff_reward.conversions import read_record, time_to_ns
-from reff_reward.lockstep import session_tag
+from reff_reward.lockstep import session_name, session_tag
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.point_robot import PointRobotConfig
 from reff_sim.sim_node import SimNode
@@ -161,7 +161,9 @@ def test_clock_carries_each_steps_stamp_and_the_reset_service_starts_an_episode(
     # One /clock per step, equal to every stamp of that step: 20 ms of simulated time apart
     # (the reset takes its tick too), each with the session's tag. (/clock is volatile: the
     # first one went out before the probe listened.)
-    tag = session_tag('sensors')
+    session = records[0]['session']
+    assert session_name(session) == 'sensors'  # the name given, and a random part
+    tag = session_tag(session)
     assert record_stamps == scan_stamps == odom_stamps
     assert record_stamps == [20_000_000 * k + tag for k in range(1, 7)]
     assert clock == record_stamps[1:]
@@ -169,7 +171,7 @@ def test_clock_carries_each_steps_stamp_and_the_reset_service_starts_an_episode(
     assert [(r['episode'], r['step'], r['episode_start']) for r in records] == [
         (0, 0, True), (0, 1, False), (0, 2, False), (0, 3, False), (1, 0, True),
         (1, 1, False)]
-    assert records[4]['session'] == 'sensors' and records[4]['r_ext'] == 0.0
+    assert {r['session'] for r in records} == {session} and records[4]['r_ext'] == 0.0
     # reff/world at each episode start, in the odometry frame, stamped like that start.
     assert world_stamps == [record_stamps[0], record_stamps[4]]
     assert {m.header.frame_id for w in run.worlds for m in w.markers} == {'robot_odom'}
