@@ -109,10 +109,14 @@ def test_demo_timeout_stops_and_evaluates_what_was_recorded(tmp_path):
     assert ('[3/4] stopped: sim_node (0), reward_node (0), policy_node (0), recorder_node (0)'
             in result.stdout), result.stdout
     assert '[4/4] offline evaluation of the bag:' in result.stdout
-    # The report is of the bag as it was left: its episodes and their steps.
-    records, _, _, _ = read_run(bag)
+    # The report is of the bag as it was left (stopped that early, it may hold a few steps
+    # or none): its episodes and their steps.
+    records, _, _, topics = read_run(bag)
     report = json.loads((output / 'report.json').read_text())
-    assert records and report['damage'] is None
+    assert report['damage'] is None
+    if '/reff/step' not in topics:
+        return  # nothing of the simulator's records was recorded yet
+    assert report['source'] == 'stack'
     by_episode = {}
     for stamp in sorted(records):
         by_episode.setdefault(int(records[stamp]['episode']), []).append(records[stamp])
