@@ -155,8 +155,9 @@ def test_evaluation_protocol_on_a_short_run(tmp_path):
     checkpoint = trainer.folder / 'final.pt'
     records = evaluate_checkpoint(checkpoint, episodes=3, parallel=2, max_steps=60)
     # Two updates from scratch do not reach a fading1 goal in 60 steps: every episode fails
-    # and counts as the step limit. The goal fades over 150 steps, so it is on the LiDAR at
-    # every one of the 60 steps of each episode: 180 (V, R_eff) pairs.
+    # and counts as the step limit. The goal stays on the LiDAR (the fade is of the picture,
+    # and would take 150 steps even on the LiDAR) at every one of the 60 steps of each
+    # episode: 180 (V, R_eff) pairs.
     assert records['success'] == [False, False, False]
     assert records['timesteps'] == [60, 60, 60]
     assert records['visibility'] == [1.0, 1.0, 1.0]
