@@ -16,7 +16,6 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
-import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
@@ -160,9 +159,6 @@ def test_reff_record_all_topics_on_sim_time_and_the_free_space_check(tmp_path):
     assert not (tmp_path / 'never').exists()
 
 
-@pytest.mark.xfail(strict=True, reason='with use_sim_time the recorder runs its discovery, '
-                   'flush and /diagnostics timers on /clock time: a paused or stopped '
-                   'simulation stops them')
 def test_reff_record_on_sim_time_still_reports_and_flushes_while_the_clock_stands(tmp_path):
     domain = fresh_domain()
     recorder = run('reff_record', '-o', str(tmp_path / 'paused'), '--all', '--use-sim-time',
@@ -185,9 +181,6 @@ def test_reff_record_on_sim_time_still_reports_and_flushes_while_the_clock_stand
         finish(recorder)
 
 
-@pytest.mark.xfail(strict=True, reason='reff_record takes the first --ros-args value for a '
-                   'topic when no topic precedes it (argparse parse_known_args), so rcl '
-                   'fails on a trailing -p')
 def test_reff_record_passes_ros_args_on_without_topics(tmp_path):
     recorder = run('reff_record', '-o', str(tmp_path / 'bag'), '--all', '--ros-args', '-p',
                    'min_free_space:=1073741824', domain=fresh_domain())

@@ -28,6 +28,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -82,9 +83,12 @@ class RecorderNode(Node):
         self._wall_start = time.monotonic()
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                   qos.RELIABLE)
-        self.create_timer(period, self._discover)
-        self.create_timer(flush_period, self._flush)
-        self.create_timer(1.0, self._publish_diagnostics)
+        # Wall-clock timers even with use_sim_time: a simulation whose clock stands still
+        # must not stop discovery, flushing (what a crash keeps) or diagnostics.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(period, self._discover, clock=steady)
+        self.create_timer(flush_period, self._flush, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self._discover()
         chosen = ('every topic' if self.all_topics
                   else ', '.join(self.topics) or "the stack's topics")
@@ -228,20 +232,25 @@ def record_main(argv: list[str] | None = None) -> None:
     parser.add_argument('topics', nargs='*', help="topics to record (default: the stack's)")
     parser.add_argument('-o', '--output', default=None, help='bag folder to create')
     parser.add_argument('-a', '--all', action='store_true', help='record every topic')
-    parser.add_argument('-x', '--exclude', default='', help='regex of topics to leave out')
-    parser.add_argument('--chunk-size', type=int, default=256 * 1024, help='bytes')
-    parser.add_argument('--flush-period', type=float, default=1.0, help='seconds')
-    parser.add_argument('--min-free-space', type=int, default=16, help='MiB')
+    # Options left out leave the node's parameters (its defaults, or --ros-args -p) alone.
+    parser.add_argument('-x', '--exclude', default=None, help='regex of topics to leave out')
+    parser.add_argument('--chunk-size', type=int, default=None, help='bytes (default 262144)')
+    parser.add_argument('--flush-period', type=float, default=None,
+                        help='seconds (default 1.0)')
+    parser.add_argument('--min-free-space', type=int, default=None, help='MiB (default 16)')
     parser.add_argument('--use-sim-time', action='store_true',
                         help='stamp messages with /clock time instead of wall time')
-    args, ros_args = parser.parse_known_args(argv)
-    overrides = [Parameter('topics', value=args.topics or ['']),
-                 Parameter('all_topics', value=args.all),
-                 Parameter('exclude', value=args.exclude),
-                 Parameter('chunk_size', value=args.chunk_size),
-                 Parameter('flush_period', value=args.flush_period),
-                 Parameter('min_free_space', value=args.min_free_space),
-                 Parameter('use_sim_time', value=args.use_sim_time)]
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # Everything from --ros-args on is rcl's: argparse would take its values for topics.
+    split = argv.index('--ros-args') if '--ros-args' in argv else len(argv)
+    args, unknown = parser.parse_known_args(argv[:split])
+    ros_args = unknown + argv[split:]
+    given = {'topics': args.topics or None, 'all_topics': args.all or None,
+             'exclude': args.exclude, 'chunk_size': args.chunk_size,
+             'flush_period': args.flush_period, 'min_free_space': args.min_free_space,
+             'use_sim_time': args.use_sim_time or None}
+    overrides = [Parameter(name, value=value) for name, value in given.items()
+                 if value is not None]
     if args.output:
         overrides.append(Parameter('output', value=args.output))
     sys.exit(run_recorder(ros_args or None, overrides))
