@@ -6,6 +6,7 @@ records, commands and diagnostics from this process. ``REFF_SOAK_STEPS`` sets th
 soak's length (the default suite runs a short one; the issue's figure is 20,000).
 """
 
+import json
 import os
 from pathlib import Path
 import signal
@@ -202,8 +203,11 @@ def fixed_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     import torch
     torch.manual_seed(11)
     path = tmp_path_factory.mktemp('policy') / 'random.pt'
+    # Trained, it says, with the default robot: the stack runs the simulator with it, and
+    # the in-process replay uses the same default.
     save_checkpoint(path, ActorCritic(ObservationLayout('navigation1', CATEGORIES, 32).size),
-                    ObservationLayout('navigation1', CATEGORIES, 32))
+                    ObservationLayout('navigation1', CATEGORIES, 32),
+                    {'config': json.dumps({'robot_model': 'upstream', 'fade_mode': 'render'})})
     return path
 
 

@@ -162,8 +162,10 @@ def test_reward_node_publishes_r_total_with_the_runtime_alpha():
             record = DiagnosticArray()
             record.header.stamp = stamp
             record.status = [DiagnosticStatus(name='reff/step', values=[
-                KeyValue(key='episode_start', value=str(start)),
-                KeyValue(key='r_ext', value=repr(r_ext))])]
+                KeyValue(key=key, value=value) for key, value in (
+                    ('episode', '0'), ('step', '0'), ('r_ext', repr(r_ext)),
+                    ('terminated', 'False'), ('truncated', 'False'),
+                    ('episode_start', str(start)))])]
             records.publish(record)
             count = len(totals) + 1
             assert spin_until(executor, lambda: len(totals) == len(outputs) == count)
