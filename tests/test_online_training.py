@@ -80,15 +80,19 @@ def test_run_mode_sends_no_command_for_an_episode_end(tmp_path):
             executor.add_node(node)
         assert spin_until(executor, lambda: sum(
             read_record(r)['truncated'] for r in records) >= 3, timeout=30.0)
-        spin_until(executor, lambda: False, timeout=0.5)
+        # Hold the simulator still and let what is in flight land, then count exactly.
+        executor.remove_node(sim)
+        heard = -1
+        while heard != (len(records), len(commands), policy.actions_sent):
+            heard = (len(records), len(commands), policy.actions_sent)
+            spin_until(executor, lambda: False, timeout=0.5)
         decoded = [read_record(r) for r in records]
         final = [r for r in decoded if r['terminated'] or r['truncated']]
         assert len(final) >= 3
         # Every observation but the final ones was answered, once, and nothing more (the
-        # loop keeps running, so the newest observation's command may be in flight).
+        # newest one's answer may have reached the simulator only after it was held).
         answered = len(decoded) - len(final)
-        assert answered - 1 <= policy.actions_sent <= answered
-        assert answered - 1 <= len(commands) <= answered
+        assert policy.actions_sent == len(commands) == answered
         # Each command names the observation it answers: distinct, never a final one.
         stamp_of = {time_to_ns(m.header.stamp): read_record(m) for m in records}
         answered_stamps = [time_to_ns(c.header.stamp) for c in commands]
