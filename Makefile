@@ -17,7 +17,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: venv test demo demo-real sample-bag bench lint colcon clean
+.PHONY: venv test demo demo-real sample-bag bench lint colcon clean mutation coverage
 
 venv: $(STAMP)
 
@@ -62,6 +62,30 @@ bench: $(STAMP)
 	$(VPY) bench/bench_train.py
 	$(VPY) bench/bench_baselines.py
 	$(VPY) bench/bench_ppo_peer.py
+
+# Mutation testing (mutmut) of the reward core, PPO's maths and the trainer's bootstrap / GAE,
+# the pseudo-LiDAR and the task reward rules (targets in tools/mutmut.cfg), on a copy of HEAD
+# in $(MUTATION_WORK), one process, pure-Python kernels (NUMBA_DISABLE_JIT=1); prints the
+# survivors and per-target counts. Not part of `make test` or CI (tens of minutes on one
+# core): see docs/testing.md. MUTATION_ARGS e.g. `ppo lidar` (some targets) or
+# `--revision worktree` (the uncommitted tree).
+MUTATION_WORK ?= /tmp/reff-mutation
+MUTATION_ARGS ?=
+mutation: $(STAMP)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-mutation.txt
+	nice -n 10 $(VPY) tools/mutation.py --work $(MUTATION_WORK) $(MUTATION_ARGS)
+
+# Branch coverage (pytest-cov) of the same modules from their tests, in the working tree.
+COVERAGE_TESTS := $(addprefix tests/,test_ppo.py test_trainer_maths.py test_intrinsic_reward.py \
+  test_intrinsic_reward_wrapper.py test_scan_model.py test_sim_world.py test_point_env.py \
+  test_effective_resistance.py test_effective_resistance_reward.py test_graph.py \
+  test_segmentation.py) tests/test_baselines.py::test_behaviour_goal_in_the_env \
+  $(wildcard tests/test_*_mutants.py)
+coverage: $(STAMP)
+	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-mutation.txt
+	NUMBA_DISABLE_JIT=1 COVERAGE_FILE=$${TMPDIR:-/tmp}/reff-coverage $(VPY) -m pytest -q \
+	  -p no:cacheprovider --cov --cov-config=tools/coverage.cfg --cov-report=term-missing \
+	  $(COVERAGE_TESTS)
 
 lint: $(STAMP)
 	$(VPY) -m flake8
