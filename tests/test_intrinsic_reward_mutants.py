@@ -59,3 +59,12 @@ def test_tracker_rejects_a_resistance_of_the_wrong_shape_alone():
         tracker.step(np.zeros(3), np.zeros(2, bool))
     with pytest.raises(ValueError, match='expected arrays of shape'):
         tracker.step(np.zeros(2), np.zeros(3, bool))
+
+
+def test_tracker_state_rows_are_resistance_and_0_1_flags():
+    tracker = IntrinsicRewardTracker(2)
+    np.testing.assert_array_equal(tracker.state, [[np.inf, np.inf], [0.0, 0.0], [0.0, 0.0]])
+    tracker.reset(np.array([2.0, 3.0]), np.array([2, 0]))
+    np.testing.assert_array_equal(tracker.state, [[2.0, 3.0], [1.0, 0.0], [1.0, 1.0]])
+    tracker.step(np.array([1.5, np.inf]), np.array([True, False]))
+    np.testing.assert_array_equal(tracker.state, [[1.5, np.inf], [1.0, 0.0], [1.0, 1.0]])

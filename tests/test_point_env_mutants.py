@@ -12,7 +12,7 @@ from reff_sim.tasks import MOVING_RADIUS, MOVING_RATE
 def test_step_before_reset_says_to_reset():
     env = PointTaskEnv('navigation', 0)
     try:
-        with pytest.raises(RuntimeError, match=r'call reset\(\) before step\(\)'):
+        with pytest.raises(RuntimeError, match=r'^call reset\(\) before step\(\)$'):
             env.step(np.zeros(2))
     finally:
         env.close()
