@@ -83,7 +83,7 @@ COVERAGE_TESTS := $(addprefix tests/,test_ppo.py test_trainer_maths.py test_intr
   $(wildcard tests/test_*_mutants.py)
 coverage: $(STAMP)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-mutation.txt
-	NUMBA_DISABLE_JIT=1 COVERAGE_FILE=$${TMPDIR:-/tmp}/reff-coverage $(VPY) -m pytest -q \
+	NUMBA_DISABLE_JIT=1 COVERAGE_FILE=$${TMPDIR:-/tmp}/reff-coverage.data $(VPY) -m pytest -q \
 	  -p no:cacheprovider --cov --cov-config=tools/coverage.cfg --cov-report=term-missing \
 	  $(COVERAGE_TESTS)
 
