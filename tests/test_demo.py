@@ -9,10 +9,15 @@ import sys
 
 from matplotlib.image import imread
 import numpy as np
+import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 from conftest import REPO
+from reff_bags.bag_evaluation import evaluate_bag
+from reff_bags.bag_reader import BagError
+from reff_bags.bag_writer import BagWriter
+from reff_policy.demo import evaluate_and_draw
 from ros_helpers import fresh_domain
 
 
@@ -123,3 +128,20 @@ def test_demo_timeout_stops_and_evaluates_what_was_recorded(tmp_path):
     assert [e['episode'] for e in report['episodes']] == sorted(by_episode)
     assert [e['steps'] for e in report['episodes']] == [
         len(rows) - 1 for _, rows in sorted(by_episode.items())]
+
+
+def test_a_bag_the_recorder_heard_nothing_in_gives_a_report_of_no_episodes(tmp_path):
+    # A run stopped before the recorder found any topic leaves a bag with no topics at all
+    # (seen on a slow machine with --timeout 0): the demo reports no episodes, it does not fail.
+    bag = tmp_path / 'bag'
+    BagWriter(bag).close()
+    report, written = evaluate_and_draw(bag, tmp_path / 'out', 40, 2, 'navigation1')
+    assert (report.source, report.episodes, report.overall['episodes'], report.damage) == (
+        'stack', [], 0, None)
+    assert json.loads((tmp_path / 'out' / 'report.json').read_text())['episodes'] == []
+    assert [p.name for p in written] == ['report.json', 'report.md', 'cumulative_r_int.png',
+                                         'kappa_change.png', 'r_eff.png', 'trajectories.png',
+                                         'traces.png']
+    # The bag evaluator itself still calls such a bag what it is.
+    with pytest.raises(BagError, match='neither reff/step records nor a LaserScan topic'):
+        evaluate_bag(bag)

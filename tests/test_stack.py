@@ -33,6 +33,14 @@ def stamp(message: object) -> int:
     return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
 
 
+def rewards_within(rewards: list, records: list) -> list[int]:
+    """Return the stamps of the rewards heard between the first and last record heard."""
+    if not records:
+        return []
+    first, last = stamp(records[0]), stamp(records[-1])
+    return [stamp(m) for m in rewards if first <= stamp(m) <= last]
+
+
 def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
     # Its own domain: no process left over from another test can join this graph.
     domain = fresh_domain()
@@ -52,9 +60,10 @@ def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
             records = probe.listen(DiagnosticArray, 'reff/step', qos.RELIABLE)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(probe.node)
-            # Generous: a fresh clone compiles the kernels in all three processes first.
-            assert spin_until(executor, lambda: len(rewards) >= 25 and len(commands) >= 25,
-                              240.0), (len(rewards), len(commands))
+            # Generous: a fresh clone compiles the kernels in all three processes first. The
+            # three topics are matched one by one, so wait for rewards the records span too.
+            assert spin_until(executor, lambda: len(commands) >= 25 and len(
+                rewards_within(rewards, records)) >= 20, 240.0), (len(rewards), len(commands))
             probe.node.destroy_node()
         steps = [read_record(m) for m in records]
         record_stamps = [stamp(m) for m in records]
@@ -70,7 +79,7 @@ def test_stack_runs_three_processes_over_dds_and_stops_cleanly():
         reward_stamps = [stamp(m) for m in rewards]
         assert reward_stamps == sorted(set(reward_stamps))
         # (The probe heard the records from its start until it stopped listening.)
-        heard = [s for s in reward_stamps if record_stamps[0] <= s <= record_stamps[-1]]
+        heard = rewards_within(rewards, records)
         assert len(heard) >= 20 and set(heard) <= set(record_stamps)
         for message in rewards:
             r_eff, r_int, kappa = message.vector.x, message.vector.y, message.vector.z

@@ -276,14 +276,19 @@ def bands(series: list[np.ndarray]) -> dict:
 def evaluate_bag(bag: Path, rescore_values: bool = False, tau: float | None = None,
                  alpha: float | None = None, beta: float | None = None,
                  max_dist: float = 0.0, scan_topic: str | None = None,
-                 goal: tuple[float, float] = (1.5, 0.0), max_steps: int = 1000
-                 ) -> tuple[RunReport, list[dict]]:
-    """Evaluate one bag; return the report and each episode's series (for figures)."""
+                 goal: tuple[float, float] = (1.5, 0.0), max_steps: int = 1000,
+                 empty_ok: bool = False) -> tuple[RunReport, list[dict]]:
+    """Evaluate one bag; return the report and each episode's series (for figures).
+
+    A bag with neither step records nor scans is an error, unless ``empty_ok`` (a run stopped
+    before its recorder heard anything): then the report is of a stack run with no episodes.
+    """
     reader = BagReader(bag)
     loader = RunLoader(reader, scan_topic)
-    stack = loader.step_topic is not None
-    if not stack and not loader.scan_topics:
+    empty = loader.step_topic is None and not loader.scan_topics
+    if empty and not empty_ok:
         raise BagError(f'{bag} has neither reff/step records nor a LaserScan topic')
+    stack = loader.step_topic is not None or empty
     rescore_values = rescore_values or not stack or any(
         v is not None for v in (tau, alpha, beta))
     settings = ScanSetSettings(

@@ -27,7 +27,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from reff_bags.bag_evaluation import (
-    evaluate_bag, markdown, RunLoader, split_episodes, write_report)
+    evaluate_bag, markdown, RunLoader, RunReport, split_episodes, write_report)
 from reff_bags.bag_reader import BagReader
 from reff_bags.run_figures import graphs_at, read_worlds, trace_figure, world_figure
 from reff_policy.stack import node_commands, start_processes, start_stack, stop
@@ -119,6 +119,43 @@ def _wait_for_line(path: Path, text: str, process: object, timeout: float) -> bo
     return False
 
 
+def evaluate_and_draw(bag: Path, output: Path, max_steps: int, graphs: int, name: str
+                      ) -> tuple[RunReport, list[Path]]:
+    """Evaluate the recorded bag and draw its figures; return the report and the files.
+
+    A run stopped before the recorder heard anything gives a report of no episodes.
+    """
+    report, series = evaluate_bag(bag, max_steps=max_steps, empty_ok=True)
+    written = write_report(report, series, output)
+    reader = BagReader(bag)
+    loader = RunLoader(reader, None)
+    rows, scans = loader.load(with_scans=True)
+    episodes = [e for e in split_episodes([rows[s] for s in sorted(rows)], True)
+                if e[-1].terminated or e[-1].truncated]
+    written.append(trace_figure(output / 'traces.png', episodes))
+    worlds = read_worlds(BagReader(bag))
+    moments = {}
+    for episode in episodes:
+        picks = np.linspace(0, len(episode) - 1, max(1, graphs)).round().astype(int)
+        moments[episode[-1].episode] = [episode[k].stamp_ns for k in sorted(set(picks))]
+    drawn = {}
+    if moments and loader.categories:  # a bag stopped early may hold records but no scans
+        settings = ScanSetSettings(categories=loader.categories, goal_category='goal')
+        drawn = graphs_at(scans, [s for stamps in moments.values() for s in stamps], settings,
+                          rows)
+    for episode in episodes:
+        start = episode[0].stamp_ns
+        world = worlds.get(start) or next(
+            (w for s, w in sorted(worlds.items(), reverse=True) if s <= start), None)
+        number = episode[-1].episode
+        outcome = 'goal reached' if any(r.success for r in episode) else 'goal not reached'
+        written.append(world_figure(
+            output / f'world_episode_{number}.png', episode, world,
+            {s: drawn[s] for s in moments[number] if s in drawn}, loader.categories,
+            f'{name}, episode {number}: {outcome} in {len(episode) - 1} steps'))
+    return report, written
+
+
 def run_demo(args: argparse.Namespace) -> int:
     """Run, record, evaluate and draw; return the exit status."""
     name = f'{args.task}{args.level}'
@@ -182,32 +219,7 @@ def run_demo(args: argparse.Namespace) -> int:
         watcher.close()
     print(f'[3/4] stopped: {", ".join(f"{n} ({c})" for n, c in codes.items())}; '
           f'{watcher.steps} steps seen', flush=True)
-    report, series = evaluate_bag(bag, max_steps=args.max_episode_steps)
-    written = write_report(report, series, output)
-    reader = BagReader(bag)
-    loader = RunLoader(reader, None)
-    rows, scans = loader.load(with_scans=True)
-    episodes = [e for e in split_episodes([rows[s] for s in sorted(rows)], True)
-                if e[-1].terminated or e[-1].truncated]
-    written.append(trace_figure(output / 'traces.png', episodes))
-    worlds = read_worlds(BagReader(bag))
-    settings = ScanSetSettings(categories=loader.categories, goal_category='goal')
-    moments = {}
-    for episode in episodes:
-        picks = np.linspace(0, len(episode) - 1, max(1, args.graphs)).round().astype(int)
-        moments[episode[-1].episode] = [episode[k].stamp_ns for k in sorted(set(picks))]
-    graphs = graphs_at(scans, [s for stamps in moments.values() for s in stamps], settings,
-                       rows)
-    for episode in episodes:
-        start = episode[0].stamp_ns
-        world = worlds.get(start) or next(
-            (w for s, w in sorted(worlds.items(), reverse=True) if s <= start), None)
-        number = episode[-1].episode
-        outcome = 'goal reached' if any(r.success for r in episode) else 'goal not reached'
-        written.append(world_figure(
-            output / f'world_episode_{number}.png', episode, world,
-            {s: graphs[s] for s in moments[number] if s in graphs}, loader.categories,
-            f'{name}, episode {number}: {outcome} in {len(episode) - 1} steps'))
+    report, written = evaluate_and_draw(bag, output, args.max_episode_steps, args.graphs, name)
     print('[4/4] offline evaluation of the bag:', flush=True)
     print(markdown(report).split('\n\n', 2)[2].split('\n\n')[0])
     print(f'reff_demo: bag {bag}; report and figures in {output}: '
