@@ -70,6 +70,10 @@ class TrainConfig:
     """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
     paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps
     too; the earlier fading1 results)."""
+    graph_lidar: str = 'observed'
+    """What reff's graph is built from: 'observed' (the policy's LiDAR, upstream's aliased
+    pseudo-LiDAR; the paper's) or 'unaliased' (the same readings without aliasing, each
+    object in one bin; ours). The policy observes the aliased LiDAR either way."""
     max_episode_steps: int = 1000
     threads: int = 1
     """torch threads (1 is fastest on small machines; more oversubscribes)."""
@@ -111,6 +115,9 @@ class TrainConfig:
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
         if self.fade_mode not in ('render', 'lidar'):
             raise ValueError(f"fade_mode must be 'render' or 'lidar', got {self.fade_mode!r}")
+        if self.graph_lidar not in ('observed', 'unaliased'):
+            raise ValueError(f"graph_lidar must be 'observed' or 'unaliased', got "
+                             f'{self.graph_lidar!r}')
 
     @property
     def entropy(self) -> float:

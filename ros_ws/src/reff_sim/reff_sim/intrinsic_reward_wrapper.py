@@ -3,8 +3,10 @@ Wrappers that add the effective-resistance intrinsic reward to the Point tasks.
 
 The reward is r_total = r_ext + alpha * r_int (eq. 1), with r_int computed by the
 reward core (:mod:`reff_reward.effective_resistance_reward`) from the
-observation's LiDAR part only, as the paper does. ``info`` gains ``r_ext``,
-``r_int``, ``r_eff`` and ``kappa`` (0 unless ``compute_kappa``).
+observation's LiDAR part only, as the paper does, or from ``info['graph_lidar']``
+where the env puts one there (``graph_lidar='unaliased'``: the same LiDAR without
+aliasing, ours). ``info`` gains ``r_ext``, ``r_int``, ``r_eff`` and ``kappa`` (0 unless
+``compute_kappa``).
 
 * :class:`EffectiveResistanceRewardWrapper` wraps one env.
 * :class:`EffectiveResistanceRewardVectorWrapper` wraps a Gymnasium vector env and
@@ -48,13 +50,14 @@ class EffectiveResistanceRewardWrapper(gymnasium.Wrapper):
         self.reward_core = reward_for(base.categories, base.bearings, base.max_dist, 1,
                                       weights, tau, compute_kappa)
 
-    def _lidar(self, observation: np.ndarray) -> np.ndarray:
-        return np.asarray(observation[SENSOR_SIZE:], dtype=np.float64).reshape(self._shape)
+    def _lidar(self, observation: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        source = info['graph_lidar'] if 'graph_lidar' in info else observation[SENSOR_SIZE:]
+        return np.asarray(source, dtype=np.float64).reshape(self._shape)
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the env and prime the reward with the first observation."""
         observation, info = self.env.reset(**kwargs)
-        metrics = self.reward_core.reset(self._lidar(observation))
+        metrics = self.reward_core.reset(self._lidar(observation, info))
         info.update(r_eff=float(metrics.resistance[0]), kappa=float(metrics.kappa[0]))
         return observation, info
 
@@ -63,7 +66,7 @@ class EffectiveResistanceRewardWrapper(gymnasium.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         # From the observation itself (float32), as the vector wrapper and the nodes see it.
         intrinsic, total, resistance, kappa, _ = self.reward_core.step_one(
-            self._lidar(observation)[0], reward)
+            self._lidar(observation, info)[0], reward)
         info.update(r_ext=reward, r_int=intrinsic, r_eff=resistance, kappa=kappa)
         return observation, total, terminated, truncated, info
 
@@ -86,15 +89,17 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
         mode = env.metadata.get('autoreset_mode', gymnasium.vector.AutoresetMode.NEXT_STEP)
         self._same_step = mode == gymnasium.vector.AutoresetMode.SAME_STEP
 
-    def _lidar(self, observations: np.ndarray) -> np.ndarray:
+    def _lidar(self, observations: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         observations = np.asarray(observations)
-        return np.asarray(observations[:, SENSOR_SIZE:], dtype=np.float64).reshape(
+        source = (info['graph_lidar'] if 'graph_lidar' in info
+                  else observations[:, SENSOR_SIZE:])
+        return np.asarray(source, dtype=np.float64).reshape(
             (observations.shape[0],) + self._shape[1:])
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every sub-env and prime the reward."""
         observations, info = self.env.reset(**kwargs)
-        metrics = self.reward_core.reset(self._lidar(observations))
+        metrics = self.reward_core.reset(self._lidar(observations, info))
         self._restarting[:] = False
         info = dict(info, r_eff=metrics.resistance, kappa=metrics.kappa)
         return observations, info
@@ -103,12 +108,14 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
                                                  np.ndarray, dict[str, Any]]:
         """Step all sub-envs; rewards become r_ext + alpha * r_int."""
         observations, rewards, terminated, truncated, info = self.env.step(actions)
-        lidar = self._lidar(observations)
+        lidar = self._lidar(observations, info)
         ended = np.logical_or(terminated, truncated)
         if self._same_step and ended.any():
             last = lidar.copy()
             for k in np.flatnonzero(info.get('_final_obs', ended)):
-                last[k] = self._lidar(np.asarray(info['final_obs'][k])[None])[0]
+                final_info = {key: value[k][None] for key, value in
+                              info['final_info'].items() if key == 'graph_lidar'}
+                last[k] = self._lidar(np.asarray(info['final_obs'][k])[None], final_info)[0]
             result = self.reward_core.step(last, np.asarray(rewards, dtype=np.float64))
             self.reward_core.reset(lidar, mask=ended)
         else:

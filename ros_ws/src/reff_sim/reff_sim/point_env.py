@@ -47,6 +47,12 @@ goal) terminates the episode; the 1000-step limit is a truncation added by the
 registered ``TimeLimit``. ``info`` carries ``cost``, ``cost_<category>``,
 ``dense_reward``, ``success``, ``goal_visible`` and ``goal_distance``.
 
+Graph LiDAR (``graph_lidar``, pseudo-LiDAR only): with ``unaliased``, ``info`` of every
+reset and step also carries ``graph_lidar``, the observed LiDAR (flattened like the
+observation's LiDAR part, faded alike) computed without aliasing, so each object lights
+exactly one bin; the R_eff wrappers build their graph from it when it is there. The
+policy still observes upstream's aliased LiDAR. The default ``observed`` adds nothing.
+
 Behaviour goals (for the goal-conditioned baselines, MEGA and GCPO):
 ``set_behaviour_goal(xy, reach_radius, max_steps, terminate)`` makes the goal
 LiDAR show a point instead of the task goal until the robot's centre is within
@@ -76,6 +82,9 @@ SENSOR_SIZE = 12
 MAX_EPISODE_STEPS = 1000
 FADE_MODES = ('render', 'lidar')
 """Fading's ``fade_mode``: the picture only (upstream's), or the goal's LiDAR too."""
+GRAPH_LIDARS = ('observed', 'unaliased')
+"""What an R_eff reward builds its graph from: the observed LiDAR (the paper's) or the
+same pseudo-LiDAR without its aliasing into neighbouring bins (ours), in ``info``."""
 
 
 class PointTaskEnv(gymnasium.Env):
@@ -88,7 +97,8 @@ class PointTaskEnv(gymnasium.Env):
                  sparse_every: int = 25, sparse_scale: float = 10.0, goal_bonus: float = 1.0,
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
-                 render_mode: str | None = None, robot_model: str = 'upstream') -> None:
+                 render_mode: str | None = None, robot_model: str = 'upstream',
+                 graph_lidar: str = 'observed') -> None:
         """Build the world of ``task`` at ``level``; see the module docstring for the rest."""
         self.spec_task = task_spec(task, level)
         if lidar_type not in LIDAR_TYPES:
@@ -109,6 +119,11 @@ class PointTaskEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if robot_model not in ROBOT_MODELS:
             raise ValueError(f'unknown robot_model {robot_model!r}; choose one of {ROBOT_MODELS}')
+        if graph_lidar not in GRAPH_LIDARS:
+            raise ValueError(f'unknown graph_lidar {graph_lidar!r}; choose one of {GRAPH_LIDARS}')
+        if graph_lidar == 'unaliased' and lidar_type != 'pseudo':
+            raise ValueError("graph_lidar 'unaliased' needs lidar_type 'pseudo' (the natural "
+                             'LiDAR does not alias)')
         self.lidar_type = lidar_type
         self.num_bins = num_bins
         self.max_dist = float(max_dist)
@@ -119,6 +134,7 @@ class PointTaskEnv(gymnasium.Env):
         self.cost_coefficient = float(cost_coefficient)
         self.fade_steps = fade_steps if self.spec_task.fade else None
         self.fade_mode = fade_mode
+        self.graph_lidar = graph_lidar
         self.render_mode = render_mode
         self.categories = self.spec_task.categories
         self.goal_category = self.categories.index('goal')
@@ -136,6 +152,7 @@ class PointTaskEnv(gymnasium.Env):
         self.robot = PointRobot(self.world, robot, robot_model)
         self._build_world()
         self._lidar = np.zeros((len(self.categories), num_bins))
+        self._graph = np.zeros_like(self._lidar) if graph_lidar == 'unaliased' else None
         self._steps = 0
         self._time = 0.0
         self._goal_distance = 0.0
@@ -391,8 +408,13 @@ class PointTaskEnv(gymnasium.Env):
         else:
             natural_lidar(self.world, robot.x, robot.y, robot.config.height, robot.yaw,
                           len(self.categories), self.num_bins, self.max_dist, self._lidar)
+        if self._graph is not None:
+            pseudo_lidar(robot.x, robot.y, robot.yaw, positions, self._lidar_category,
+                         self.num_bins, self.max_dist, False, self._graph)
         if self.fade_mode == 'lidar' and self.fade_steps is not None:
             self._lidar[self.goal_category] *= self.goal_alpha
+            if self._graph is not None:
+                self._graph[self.goal_category] *= self.goal_alpha
         observation = np.empty(self.observation_space.shape, dtype=np.float32)
         robot.write_sensors(observation)
         observation[SENSOR_SIZE:] = self._lidar.ravel()
@@ -403,6 +425,8 @@ class PointTaskEnv(gymnasium.Env):
         info.update(cost=1.0 if any(costs.values()) else 0.0, dense_reward=dense,
                     success=success, goal_visible=bool(self._lidar[self.goal_category].any()),
                     goal_distance=self._goal_distance)
+        if self._graph is not None:
+            info['graph_lidar'] = self._graph.ravel().astype(np.float32)
         return info
 
     # ------------------------------------------------------------------ fading
