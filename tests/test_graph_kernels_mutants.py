@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from reff_reward.graph_kernels import (
-    _sturm_count, build_graphs, fiedler_values, label_segments, pair_resistance)
+    _sturm_count, build_graphs, fiedler_values, grounded_resistance, label_segments,
+    pair_resistance)
 
 PATH = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.5], [0.0, 0.5, 0.0]])
 """A path 0 - 1 - 2 of conductances 1 and 0.5: R_eff(0, 2) = 3."""
@@ -145,3 +146,47 @@ def test_fiedler_values_are_the_second_laplacian_eigenvalue():
             out = np.full(1, -1.0)
             fiedler_values(padded[None], valid[None], out)
             assert out[0] == pytest.approx(expected, rel=1e-9, abs=1e-12 * scale), (n, scale)
+
+
+def test_grounded_resistance_goes_on_past_an_environment_without_a_goal():
+    # Env 0 has no goal (its last slot empty); env 1 is the path 0 - 1 - 2, R_eff 3.
+    weights = np.stack([np.zeros((3, 3)), PATH])
+    valid = np.array([[True, True, False], [True, True, True]])
+    representative = np.array([[False, True, False], [False, True, False]])
+    out = np.full(2, -1.0)
+    grounded_resistance(weights, valid, representative, out)
+    assert out[0] == np.inf
+    assert out[1] == pytest.approx(3.0, rel=1e-12)
+
+
+def test_a_segment_wrapping_round_the_ring_is_one_object_and_leaves_the_goal_slot_alone():
+    vicinity = np.zeros((1, 2, 16))
+    vicinity[0, 0, [0, 1, 15]] = 0.5      # one object across bins 15 - 0 - 1
+    vicinity[0, 0, 7] = 0.3               # and another
+    vicinity[0, 1, 4] = 0.6               # the goal, category 1
+    labels = np.empty((1, 2, 16), dtype=np.int64)
+    counts = np.empty((1, 2), dtype=np.int64)
+    status, most = label_segments(vicinity, 0.1, True, 1, labels, counts)
+    assert (status, most, counts.tolist()) == (0, 2, [[2, 1]])
+    assert labels[0, 0, [15, 0, 1]].tolist() == [1, 1, 1] and labels[0, 0, 7] == 0
+    out = graphs(vicinity, RING, 1)
+    # Slots: the agent, the two objects, the goal last.
+    assert out['category'][0].tolist() == [-1, 0, 0, 1]
+
+
+def test_fiedler_values_reduce_every_column_after_one_already_reduced():
+    # A random connected graph first, then one of two parts, nodes {0, 1} and {2..5}: after
+    # the first reflection, column 1 is already reduced (nothing links node 1 onwards), and
+    # lambda_2 is 0 whatever the first graph left behind. (No node is isolated: a zero degree
+    # would bound the bisection to 0 by itself.)
+    rng = np.random.default_rng(5)
+    upper = np.triu(rng.random((6, 6)) + 0.1, 1)
+    dense = upper + upper.T
+    parts = dense.copy()
+    parts[:2, 2:] = parts[2:, :2] = 0.0
+    weights = np.stack([dense, parts, dense])
+    valid = np.ones((3, 6), dtype=bool)
+    out = np.full(3, -1.0)
+    fiedler_values(weights, valid, out)
+    first = np.linalg.eigvalsh(np.diag(dense.sum(axis=1)) - dense)[1]
+    np.testing.assert_allclose(out, [first, 0.0, first], rtol=1e-9, atol=1e-9)
