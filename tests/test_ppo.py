@@ -3,6 +3,7 @@
 import csv
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -253,6 +254,35 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
     partial = (tmp_path / 'partial' / 'report.md').read_text()
     assert 'fading0 ppo seed 2, fading0 reff seed 2' in partial
     assert not (tmp_path / 'runs' / 'fading0__ppo__2').exists()
+    # The final policy is weights and counters only (checkpoint.pt keeps Adam for resuming).
+    final = torch.load(tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt', weights_only=True)
+    assert 'optimizer' not in final['extra'] and final['extra']['global_step'] >= 256
+    assert 'optimizer' in torch.load(tmp_path / 'runs' / 'fading0__ppo__1' / 'checkpoint.pt',
+                                     weights_only=True)['extra']
+
+
+def test_a_run_evaluation_is_cached_by_the_checkpoints_digest(tmp_path, monkeypatch):
+    from reff_policy import benchmark
+
+    folder = tmp_path / 'run'
+    folder.mkdir()
+    (folder / 'final.pt').write_bytes(b'weights one')
+    calls = []
+    monkeypatch.setattr(benchmark, 'evaluate_checkpoint',
+                        lambda path, episodes: calls.append(path.read_bytes()) or {
+                            'success': [len(calls)]})
+    assert benchmark.evaluation_of(folder, 3) == {'success': [1]}
+    # A clone's file times say nothing: an older-looking cache of the same weights holds.
+    os.utime(folder / 'evaluation_3.json', (0, 0))
+    assert benchmark.evaluation_of(folder, 3) == {'success': [1]} and len(calls) == 1
+    # Other weights (a retrained run), however old they look, are evaluated afresh.
+    (folder / 'final.pt').write_bytes(b'weights two')
+    os.utime(folder / 'final.pt', (0, 0))
+    assert benchmark.evaluation_of(folder, 3) == {'success': [2]}
+    assert calls == [b'weights one', b'weights two']
+    # A cache from before the digest counts while it is newer than the checkpoint.
+    (folder / 'evaluation_3.json').write_text('{"success": [7]}')
+    assert benchmark.evaluation_of(folder, 3) == {'success': [7]} and len(calls) == 2
 
 
 def test_any_gymnasium_box_env_trains_for_the_peer_check(tmp_path):

@@ -12,6 +12,7 @@ success bars and timestep box plots.
 
 import argparse
 import csv
+import hashlib
 import json
 from pathlib import Path
 import subprocess
@@ -67,15 +68,23 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
 def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
     """Return ``reff_evaluate``'s records of the run's final.pt, cached beside it.
 
-    The cache (``evaluation_<episodes>.json``) counts only while it is newer than
-    the checkpoint, so a retrained run is evaluated afresh.
+    The cache (``evaluation_<episodes>.json``) names the SHA-256 of the checkpoint it
+    evaluated, so it holds across clones (where file times are checkout times) and a
+    retrained run is evaluated afresh. A cache from before the digest (the bare records)
+    counts while it is newer than the checkpoint.
     """
     checkpoint = folder / 'final.pt'
     cache = folder / f'evaluation_{episodes}.json'
-    if cache.is_file() and cache.stat().st_mtime >= checkpoint.stat().st_mtime:
-        return json.loads(cache.read_text())
+    digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
+    if cache.is_file():
+        stored = json.loads(cache.read_text())
+        if stored.get('checkpoint_sha256') == digest:
+            return stored['records']
+        if 'records' not in stored and cache.stat().st_mtime >= checkpoint.stat().st_mtime:
+            return stored
     records = evaluate_checkpoint(checkpoint, episodes)
-    cache.write_text(json.dumps(records))
+    cache.write_text(json.dumps({'checkpoint_sha256': digest, 'episodes': episodes,
+                                 'records': records}))
     return records
 
 

@@ -125,13 +125,14 @@ class Trainer:
         self.pretraining: dict[str, float] = {}
 
     # ------------------------------------------------------------ checkpoints
-    def save(self, name: str = 'checkpoint.pt') -> Path:
-        """Write the model, optimiser and counters atomically."""
+    def save(self, name: str = 'checkpoint.pt', optimizer: bool = True) -> Path:
+        """Write the model, counters and (for resuming) the optimiser atomically."""
         path = self.folder / name
-        save_checkpoint(path, self.model, self.layout, {
-            'config': json.dumps(asdict(self.config)), 'update': self.update,
-            'global_step': self.global_step, 'episodes': self.episodes,
-            'optimizer': self.optimizer.state_dict()})
+        extra = {'config': json.dumps(asdict(self.config)), 'update': self.update,
+                 'global_step': self.global_step, 'episodes': self.episodes}
+        if optimizer:
+            extra['optimizer'] = self.optimizer.state_dict()
+        save_checkpoint(path, self.model, self.layout, extra)
         return path
 
     def resume(self) -> bool:
@@ -304,7 +305,9 @@ class Trainer:
         if board is not None:
             board.close()
         self.save()
-        self.save('final.pt')
+        # The final policy is for evaluating and running, kept with results: a third of the
+        # size without Adam's moments (checkpoint.pt resumes).
+        self.save('final.pt', optimizer=False)
         self.envs.close()
         return metrics
 
