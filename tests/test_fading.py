@@ -3,6 +3,7 @@
 import gymnasium
 import numpy as np
 import pytest
+import torch
 
 from reff_policy.config import config_from_arguments, parser_for, TrainConfig
 from reff_policy.evaluate import random_policy_visibility
@@ -11,41 +12,66 @@ import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.point_env import PointTaskEnv
 
 # Steps (of 1000) with the goal on the LiDAR, episodes 0-9 of each level: episode k laid out
-# by seed k and acting uniformly at random from default_rng(k). 'render' sees the goal
-# whenever it is within the LiDAR's 3 m (at level 2 three layouts put it beyond and the
-# robot never comes near); 'lidar' loses it after step 149 in every episode. Per robot
-# dynamics model (point_robot.py), since how far a random policy wanders depends on it: a
-# change of the dynamics moves these figures (re-measure with random_policy_visibility).
+# by seed k. The random policy is Table 5's: a new run's network, initialised from seed k,
+# sampling its Gaussian ('network'), or actions uniform from default_rng(k) ('uniform').
+# 'render' sees the goal whenever it is within the LiDAR's 3 m (at level 2 some layouts put
+# it beyond and the robot never comes near); 'lidar' loses it after step 149 in every
+# episode. Per robot dynamics model (point_robot.py), since how far a random policy wanders
+# depends on it: a change of the dynamics moves these figures (re-measure with
+# random_policy_visibility).
 LIDAR_FADE_STEPS_SEEN = {0: [149] * 10, 1: [149] * 10,
                          2: [0, 0, 149, 149, 0, 0, 149, 149, 149, 149]}
 RANDOM_POLICY_STEPS_SEEN = {
-    'first_order': {
+    ('first_order', 'uniform'): {
         'render': {0: [1000] * 10,
                    1: [1000, 1000, 1000, 1000, 220, 814, 1000, 1000, 1000, 1000],
                    2: [0, 159, 1000, 1000, 0, 0, 1000, 933, 1000, 1000]},
         'lidar': LIDAR_FADE_STEPS_SEEN},
-    'upstream': {
+    ('upstream', 'uniform'): {
         'render': {0: [930] + [1000] * 9,
                    1: [343, 1000, 1000, 1000, 301, 1000, 1000, 925, 1000, 1000],
                    2: [0, 286, 1000, 1000, 0, 0, 1000, 562, 1000, 1000]},
         'lidar': LIDAR_FADE_STEPS_SEEN},
+    ('upstream', 'network'): {
+        'render': {0: [1000] * 5 + [872] + [1000] * 4,
+                   1: [1000] * 5 + [370, 1000, 729, 1000, 1000],
+                   2: [131, 0, 1000, 1000, 278, 0, 810, 157, 1000, 1000]},
+        'lidar': LIDAR_FADE_STEPS_SEEN},
 }
-# As percentages of steps on levels 0, 1, 2 (the README's figures); the paper's Table 5 has
-# 94.9 / 88.6 / 86.9 for a random policy.
-PERCENT_SEEN = {'first_order': {'render': [100.0, 90.34, 60.92], 'lidar': [14.9, 14.9, 8.94]},
-                'upstream': {'render': [99.3, 85.69, 58.48], 'lidar': [14.9, 14.9, 8.94]}}
+# As percentages of steps on levels 0, 1, 2; the paper's Table 5 has 94.9 / 88.6 / 86.9 for
+# a random policy. (Over 50 episodes, the README's figures: network 99.6 / 95.9 / 74.1,
+# uniform 99.4 / 91.3 / 75.9 with 'render'.)
+PERCENT_SEEN = {('first_order', 'uniform'): {'render': [100.0, 90.34, 60.92],
+                                             'lidar': [14.9, 14.9, 8.94]},
+                ('upstream', 'uniform'): {'render': [99.3, 85.69, 58.48],
+                                          'lidar': [14.9, 14.9, 8.94]},
+                ('upstream', 'network'): {'render': [98.72, 90.99, 53.76],
+                                          'lidar': [14.9, 14.9, 8.94]}}
 
 
+@pytest.mark.parametrize('policy', ['network', 'uniform'])
 @pytest.mark.parametrize('mode', ['render', 'lidar'])
-def test_a_random_policy_sees_the_goal_as_measured(mode):
+def test_a_random_policy_sees_the_goal_as_measured(mode, policy):
     probe = PointTaskEnv('fading', 0)
     model = getattr(probe.robot, 'model', 'first_order')
     probe.close()
-    expected = RANDOM_POLICY_STEPS_SEEN[model][mode]
+    expected = RANDOM_POLICY_STEPS_SEEN[model, policy][mode]
     for level, steps in expected.items():
-        shares = random_policy_visibility('fading', level, mode, 10, first_seed=0)
+        shares = random_policy_visibility('fading', level, mode, 10, first_seed=0,
+                                          policy=policy)
         assert [round(share * 1000, 9) for share in shares] == steps, level
-    assert [sum(steps) / 100 for steps in expected.values()] == PERCENT_SEEN[model][mode]
+    assert [sum(steps) / 100 for steps in expected.values()] == PERCENT_SEEN[model, policy][mode]
+
+
+def test_the_random_network_policy_repeats_and_leaves_the_callers_torch_state_alone():
+    torch.manual_seed(123)
+    before = torch.rand(3)
+    torch.manual_seed(123)
+    first = random_policy_visibility('fading', 1, 'render', 2, first_seed=5, max_steps=200)
+    assert torch.equal(torch.rand(3), before)
+    assert random_policy_visibility('fading', 1, 'render', 2, first_seed=5, max_steps=200) == first
+    with pytest.raises(ValueError, match='policy must be one of'):
+        random_policy_visibility('fading', 1, 'render', 1, policy='zero')
 
 
 @pytest.mark.parametrize('level', [0, 1, 2])

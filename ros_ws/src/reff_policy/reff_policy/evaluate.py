@@ -11,8 +11,8 @@ method, over all its checkpoints:
 * normalised reward: the dense default reward averaged per step within each
   episode, then the median (with percentiles) over episodes;
 * goal visibility (Table 5): the share of steps with the goal on the LiDAR, beside that of
-  a random policy (uniform actions in [-1, 1]^2) on the same episode seeds, Table 5's
-  "randomly initialised" column;
+  a randomly initialised policy (Table 5's column: a new run's network sampling its
+  Gaussian) on the same episode seeds;
 * Spearman correlation of the critic's V(s) with -R_eff(s) over the steps where
   the goal is visible (Figure 6);
 * the loss-plateau update (Figure 5), read from the run's metrics.csv: the first
@@ -37,6 +37,7 @@ import numpy as np
 from scipy.stats import spearmanr
 import torch
 
+from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import load_checkpoint, trained_fade_mode, trained_robot_model
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
@@ -115,24 +116,46 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     return records
 
 
+RANDOM_POLICIES = ('network', 'uniform')
+"""Table 5's random policy: a freshly initialised network sampling its Gaussian (the
+paper's "randomly initialised policy"), or actions uniform in [-1, 1]^2."""
+
+
 def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: int,
                              max_steps: int = 1000, first_seed: int = EVALUATION_SEED,
-                             robot_model: str = 'upstream') -> list[float]:
+                             robot_model: str = 'upstream', policy: str = 'network',
+                             hidden: int = 256) -> list[float]:
     """Return, per episode, the share of steps a random policy has the goal on the LiDAR.
 
-    Episode k is laid out by seed ``first_seed + k`` (the evaluation's seeds by
-    default) and acts uniformly in [-1, 1]^2 from a generator of the same seed, so
-    the figures repeat exactly.
+    Episode k is laid out by seed ``first_seed + k`` (the evaluation's seeds by default).
+    ``policy='network'``: the actor-critic of a new training run (width ``hidden``),
+    initialised from that seed, samples its Gaussian (std 1) each step, as a first rollout
+    does; ``'uniform'``: actions uniform in [-1, 1]^2 from ``default_rng`` of that seed. The
+    figures repeat exactly either way, and the caller's torch random state is left alone.
     """
+    if policy not in RANDOM_POLICIES:
+        raise ValueError(f'policy must be one of {RANDOM_POLICIES}, got {policy!r}')
     env = make_task_env(task, level, max_steps, fade_mode, robot_model)
+    size = env.observation_space.shape[0]
     shares = []
     for k in range(episodes):
-        env.reset(seed=first_seed + k)
+        observation, _ = env.reset(seed=first_seed + k)
         rng = np.random.default_rng(first_seed + k)
+        if policy == 'network':
+            with torch.random.fork_rng():
+                torch.manual_seed(first_seed + k)
+                model = ActorCritic(size, 2, hidden=hidden)
+            noise = torch.Generator().manual_seed(first_seed + k)
         seen, steps, done = 0, 0, False
         while not done:
-            action = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
-            _, _, terminated, truncated, info = env.step(action)
+            if policy == 'network':
+                with torch.no_grad():
+                    distribution, _ = model(torch.from_numpy(observation)[None])
+                    action = (distribution.mean + distribution.stddev * torch.randn(
+                        distribution.mean.shape, generator=noise))[0].numpy()
+            else:
+                action = rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+            observation, _, terminated, truncated, info = env.step(np.clip(action, -1.0, 1.0))
             seen += bool(info['goal_visible'])
             steps += 1
             done = terminated or truncated
