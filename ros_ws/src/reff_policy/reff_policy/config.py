@@ -10,7 +10,11 @@ The other reading (2048 transitions per update) is ``--rollout-steps 103
 """
 
 import argparse
+import ast
 from dataclasses import dataclass, field, fields, is_dataclass
+import functools
+import inspect
+import textwrap
 import typing
 
 from reff_policy.baselines.baseline_config import (
@@ -45,13 +49,19 @@ class TrainConfig:
     epochs: int = 4
     """Passes over each rollout."""
     learning_rate: float = 1e-4
+    """Adam's step size (Table 2)."""
     gamma: float = 0.99
+    """Discount factor (Table 2)."""
     gae_lambda: float = 0.95
+    """GAE's lambda."""
     clip: float = 0.2
+    """PPO's clip range epsilon (Table 2)."""
     entropy_coefficient: float | None = None
     """None: 0.01 for ppo_ent, 0 otherwise."""
     value_coefficient: float = 0.5
+    """Weight of the value loss in PPO's loss."""
     max_grad_norm: float = 0.5
+    """Gradients are clipped to this global norm."""
     hidden: int = 256
     """Width of the shared two-layer MLP."""
     alpha: float = 10.0
@@ -75,6 +85,7 @@ class TrainConfig:
     pseudo-LiDAR; the paper's) or 'unaliased' (the same readings without aliasing, each
     object in one bin; ours). The policy observes the aliased LiDAR either way."""
     max_episode_steps: int = 1000
+    """Episode length limit (a truncation; Safety-Gymnasium's 1000)."""
     threads: int = 1
     """torch threads (1 is fastest on small machines; more oversubscribes)."""
     output: str = 'runs'
@@ -138,6 +149,24 @@ class TrainConfig:
         return f'{task}__{self.method}__{self.seed}'
 
 
+@functools.cache
+def field_docs(config_type: type) -> dict[str, str]:
+    """Return each field's docstring (the string literal right after it), joined to one line.
+
+    These are the ``--help`` texts: the dataclass is the one place a setting is explained.
+    """
+    tree = ast.parse(textwrap.dedent(inspect.getsource(config_type)))
+    body = tree.body[0].body
+    docs = {}
+    for statement, following in zip(body, body[1:]):
+        if (isinstance(statement, ast.AnnAssign) and isinstance(statement.target, ast.Name)
+                and isinstance(following, ast.Expr)
+                and isinstance(following.value, ast.Constant)
+                and isinstance(following.value.value, str)):
+            docs[statement.target.id] = ' '.join(following.value.value.split())
+    return docs
+
+
 def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:
     """Return an argparse parser with one --option per dataclass field.
 
@@ -153,6 +182,7 @@ def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:
 def _add_options(parser: argparse.ArgumentParser, config_type: type, prefix: str) -> None:
     hints = typing.get_type_hints(config_type)
     defaults = config_type()
+    docs = field_docs(config_type)
     for item in fields(config_type):
         if item.name == 'extra':
             continue
@@ -160,15 +190,17 @@ def _add_options(parser: argparse.ArgumentParser, config_type: type, prefix: str
         default = getattr(defaults, item.name)
         option = f'--{(prefix + item.name).replace("_", "-").replace(".", "-")}'
         dest = prefix + item.name
+        # '%' would start a format in argparse's help; the default is appended by the formatter.
+        help_text = docs.get(item.name, '').replace('%', '%%') or ' '
         if is_dataclass(kind):
             _add_options(parser, kind, f'{dest}.')
         elif kind is bool:
             parser.add_argument(option, dest=dest, action=argparse.BooleanOptionalAction,
-                                default=default)
+                                default=default, help=help_text)
         else:
             if kind == (float | None):
                 kind = float
-            parser.add_argument(option, type=kind, default=default, dest=dest)
+            parser.add_argument(option, type=kind, default=default, dest=dest, help=help_text)
 
 
 def config_from_arguments(config_type: type, arguments: dict) -> object:

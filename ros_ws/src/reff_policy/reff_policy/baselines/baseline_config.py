@@ -29,9 +29,11 @@ class SurpriseConfig:
     hidden: int = 64
     """Width of the Gaussian MLP dynamics model's two hidden layers (ours)."""
     learning_rate: float = 1e-3
+    """The dynamics model's Adam step (ours)."""
     epochs: int = 2
     """Passes of the dynamics model over each rollout (the paper fits it per batch)."""
     minibatch_size: int = 1024
+    """Transitions per step of the dynamics model (ours)."""
     z: int = 10
     """srl_diff: the older model is the one of z iterations before (the paper's k)."""
 
@@ -59,10 +61,15 @@ class NGUConfig:
     max_modulation: float = 5.0
     """L, the cap of the life-long (RND) multiplier."""
     embedding_size: int = 32
+    """Size of the controllable-state embedding and of RND's output (ours)."""
     hidden: int = 128
+    """Width of the embedding, inverse-dynamics and RND networks (ours)."""
     learning_rate: float = 5e-4
+    """Adam step of the embedding and RND predictor (ours)."""
     epochs: int = 1
+    """Passes of those networks over each rollout (ours)."""
     minibatch_size: int = 1024
+    """Transitions per step of those networks (ours)."""
 
     def __post_init__(self) -> None:
         _check_positive(self, 'weight', 'k', 'kernel_epsilon', 'pseudo_count',
@@ -79,6 +86,7 @@ class AIMConfig:
     weight: float = 1.0
     """Weight of r_int = f(s', g) - f(s, g) in the training reward (ours)."""
     hidden: int = 64
+    """Width of the potential network's two hidden layers (ours)."""
     learning_rate: float = 1e-3
     """The critic's Adam step (ours: large enough for the potential to form within the
     50 iterations of a 2M-step run)."""
@@ -87,6 +95,7 @@ class AIMConfig:
     updates: int = 50
     """Critic steps per training iteration (ours)."""
     minibatch_size: int = 1024
+    """Samples per critic step (ours)."""
 
     def __post_init__(self) -> None:
         _check_positive(self, 'weight', 'hidden', 'learning_rate', 'penalty', 'updates',
@@ -133,8 +142,11 @@ class GCPOConfig:
     demo_episodes: int = 100
     """Scripted-planner demonstrations (successful episodes kept)."""
     bc_epochs: int = 30
+    """Passes of behavioural cloning over the demonstrations (ours)."""
     bc_learning_rate: float = 1e-3
+    """Behavioural cloning's Adam step (ours)."""
     bc_minibatch_size: int = 256
+    """Demonstration steps per behavioural-cloning step (ours)."""
     curriculum_probability: float = 0.5
     """Share of training episodes whose goal is a curriculum goal (the rest: the task's)."""
 
