@@ -40,7 +40,7 @@ def recorded_steps(bag):
 def test_sample_bag_episodes_and_protocol_figures(tmp_path):
     report, series = evaluate_bag(SAMPLE_BAG)
     assert report.source == 'stack' and report.values == 'recorded'
-    # The README's sample: two complete episodes of 95 and 69 steps, and the 7 steps of a
+    # docs/bags.md's sample: two complete episodes of 95 and 69 steps, and the 7 steps of a
     # third that the recording stopped in.
     assert [(e.episode, e.steps, e.complete, e.success) for e in report.episodes] == [
         (0, 95, True, True), (1, 69, True, True), (2, 7, False, False)]
@@ -106,7 +106,7 @@ def test_a_real_robots_bag_is_scored_with_a_goal_point(real_scans, tmp_path):
     assert report.overall['success_percent'] is None
     assert report.overall['negative_r_int_closer_ratio'] is None
     assert report.episodes[0].goal_visible_percent == 100.0
-    # The same as scan_trace over this recording (README): cumulative r_int +0.0064.
+    # The same as scan_trace over this recording (docs/demo.md): cumulative r_int +0.0064.
     assert round(report.episodes[0].cumulative_r_int, 4) == 0.0064
     assert np.isfinite(series[0]['r_eff']).all()
     assert bag_evaluation.main([str(real_scans / 'cartographer_b0_tiny_ros2'), '-o',

@@ -1,4 +1,4 @@
-"""recorder_node and player_node options from the README's tables, in their own processes.
+"""recorder_node and player_node options from docs/bags.md's tables, in their own processes.
 
 Recorder: ``min_free_space`` refused at start, a write error later (the file system full)
 stops the recording, keeps what was written and exits 1; ``exclude``, ``all_topics`` and

@@ -1,4 +1,4 @@
-"""The bag commands' options as their --help and the README give them, run as installed.
+"""The bag commands' options as their --help and docs/bags.md give them, run as installed.
 
 ``reff_record`` (topics, -o, -x, --chunk-size, --flush-period, --all, --use-sim-time,
 --min-free-space, and --ros-args after them), ``reff_play`` (--topics, --remap, --no-clock,

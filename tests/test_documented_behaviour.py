@@ -1,4 +1,4 @@
-"""What the README and the node docstrings promise, each tested as written.
+"""What docs/nodes.md and the node docstrings promise, each tested as written.
 
 reward_node: ``reff/graph`` only when subscribed and at most ``graph_rate`` Hz (nothing with
 ``publish_graph`` false), ``sync_timeout`` for incomplete sets and their count in

@@ -39,8 +39,8 @@ RANDOM_POLICY_STEPS_SEEN = {
         'lidar': LIDAR_FADE_STEPS_SEEN},
 }
 # As percentages of steps on levels 0, 1, 2; the paper's Table 5 has 94.9 / 88.6 / 86.9 for
-# a random policy. (Over 50 episodes, the README's figures: network 99.6 / 95.9 / 74.1,
-# uniform 99.4 / 91.3 / 75.9 with 'render'.)
+# a random policy. (Over 50 episodes: network 99.6 / 95.9 / 74.1, uniform 99.4 / 91.3 /
+# 75.9 with 'render', docs/simulator.md's figure for uniform.)
 PERCENT_SEEN = {('first_order', 'uniform'): {'render': [100.0, 90.34, 60.92],
                                              'lidar': [14.9, 14.9, 8.94]},
                 ('upstream', 'uniform'): {'render': [99.3, 85.69, 58.48],

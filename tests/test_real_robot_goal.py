@@ -1,4 +1,4 @@
-"""A goal fixed in the world on a real robot: odometry, the laser mounting, the README command."""
+"""A goal fixed in the world on a real robot: odometry, the laser mounting, the docs commands."""
 
 import math
 import os
@@ -338,10 +338,10 @@ def test_goals_the_node_cannot_place_are_refused_with_counted_reasons():
             driver.close()
 
 
-# ---------------------------------------------------------------- the README's commands
-def readme_block(marker: str) -> str:
-    """Return the first bash block after ``marker`` in the README, as printed."""
-    text = (REPO / 'README.md').read_text()
+# ---------------------------------------------------- docs/nodes.md's commands
+def documented_block(marker: str) -> str:
+    """Return the first bash block after ``marker`` in docs/nodes.md, as printed."""
+    text = (REPO / 'docs' / 'nodes.md').read_text()
     assert marker in text, marker
     match = re.search(r'```bash\n(.*?)```', text[text.index(marker):], re.DOTALL)
     return match.group(1)
@@ -389,8 +389,8 @@ def run_until_listening(script: str, timeout: float = 120.0) -> tuple[int, str]:
     ('**On a real robot**', 'goal from goal_point'),
     ('**With the goal fixed in the world**', 'goal from goal_point'),
 ])
-def test_the_readme_real_robot_commands_run_as_printed(marker, banner):
-    block = readme_block(marker)
+def test_the_documented_real_robot_commands_run_as_printed(marker, banner):
+    block = documented_block(marker)
     assert block.count('ros2 run reff_reward reward_node') == 1, block
     script = block.replace('ros2 run reff_reward reward_node', reward_node_command())
     code, output = run_until_listening(script)
@@ -400,7 +400,7 @@ def test_the_readme_real_robot_commands_run_as_printed(marker, banner):
 
 
 def test_unquoted_empty_goal_category_is_what_bash_breaks():
-    # The README says why it quotes goal_category:='': bash drops the quotes otherwise.
+    # docs/nodes.md says why it quotes goal_category:='': bash drops the quotes otherwise.
     code, output = run_until_listening(
         f"{reward_node_command()} --ros-args -p goal_category:='' -p max_dist:=3.0")
     assert code != 0 and "Couldn't parse parameter override rule" in output, output

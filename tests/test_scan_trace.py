@@ -93,7 +93,7 @@ def test_real_hokuyo_recording(real_scans, capsys):
     out = capsys.readouterr().out
     assert '681 beams over 239.4 deg' in out
     assert '360 scans, 0 dropped, 13342 invalid readings' in out
-    # The values the README prints for this recording: the first row and the summary.
+    # The values docs/demo.md prints for this recording: the first row and the summary.
     rows = trace_rows(out)
     assert rows[0] == ['0.000', '7', 'yes', '0.8618', '+0.0000', '1.1579']
     assert ('R_eff median 0.8475 (min 0.7068, max 1.0881); cumulative r_int +0.0064; '

@@ -1,4 +1,4 @@
-"""sim_node's sensor topics as the README's table has them, against the env stepped in-process.
+"""sim_node's sensor topics as docs/nodes.md's table has them, against the env stepped in-process.
 
 Imu (REP 145: no orientation, covariance[0] = -1; gravity in the accelerometer), the
 magnetometer in tesla, Odometry odom -> base_link with the pose of the step record and

@@ -156,7 +156,7 @@ def test_reward_node_on_the_real_recording(real_scans):
         assert reward.counts['invalid_readings'] == 13342
         assert [stamp(m) for m in outputs] == [stamp(s) for s in scans]
         values = np.array([[m.vector.x, m.vector.y, m.vector.z] for m in outputs])
-        # The figures scan_trace prints for this recording (README) with the same goal.
+        # The figures scan_trace prints for this recording (docs/demo.md) with the same goal.
         resistance, intrinsic, kappa = values.T
         assert round(float(resistance[0]), 4) == 0.8618 and intrinsic[0] == 0.0
         assert round(float(kappa[0]), 4) == 1.1579
