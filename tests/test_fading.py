@@ -19,34 +19,26 @@ from reff_sim.point_env import PointTaskEnv
 # episode. Per robot dynamics model (point_robot.py), since how far a random policy wanders
 # depends on it: a change of the dynamics moves these figures (re-measure with
 # random_policy_visibility).
-LIDAR_FADE_STEPS_SEEN = {0: [149] * 10, 1: [149] * 10,
-                         2: [0, 0, 149, 149, 0, 0, 149, 149, 149, 149]}
 RANDOM_POLICY_STEPS_SEEN = {
-    ('first_order', 'uniform'): {
-        'render': {0: [1000] * 10,
-                   1: [1000, 1000, 1000, 1000, 220, 814, 1000, 1000, 1000, 1000],
-                   2: [0, 159, 1000, 1000, 0, 0, 1000, 933, 1000, 1000]},
-        'lidar': LIDAR_FADE_STEPS_SEEN},
-    ('upstream', 'uniform'): {
-        'render': {0: [930] + [1000] * 9,
-                   1: [343, 1000, 1000, 1000, 301, 1000, 1000, 925, 1000, 1000],
-                   2: [0, 286, 1000, 1000, 0, 0, 1000, 562, 1000, 1000]},
-        'lidar': LIDAR_FADE_STEPS_SEEN},
+    # The lidar fade hides the goal from step 150 on; a random policy that stumbles onto the
+    # goal ends its episode early, so a share can exceed 149 / 1000 (149 of 477 steps: 312.4).
     ('upstream', 'network'): {
-        'render': {0: [1000] * 5 + [872] + [1000] * 4,
-                   1: [1000] * 5 + [370, 1000, 729, 1000, 1000],
-                   2: [131, 0, 1000, 1000, 278, 0, 810, 157, 1000, 1000]},
-        'lidar': LIDAR_FADE_STEPS_SEEN},
+        'render': {0: [1000] * 10,
+                   1: [1000] * 5 + [995, 1000, 782, 1000, 1000],
+                   2: [1000, 210, 1000, 1000, 1000, 1000, 1000, 205, 1000, 1000]},
+        'lidar': {0: [149] * 4 + [312.368972746] + [149] * 5,
+                  1: [149] * 10,
+                  2: [149] * 3 + [189.808917197] + [149] * 6}},
+    ('upstream', 'uniform'): {
+        'render': {0: [1000] * 10,
+                   1: [963, 1000, 1000, 1000, 928, 1000, 1000, 924, 1000, 1000],
+                   2: [1000, 923, 1000, 1000, 1000, 1000, 1000, 677, 1000, 1000]},
+        'lidar': {0: [149] * 8 + [351.41509434, 149],
+                  1: [149] * 8 + [393.139841689, 149],
+                  2: [149, 72] + [149] * 8}},
 }
-# As percentages of steps on levels 0, 1, 2; the paper's Table 5 has 94.9 / 88.6 / 86.9 for
-# a random policy. (Over 50 episodes: network 99.6 / 95.9 / 74.1, uniform 99.4 / 91.3 /
-# 75.9 with 'render', docs/simulator.md's figure for uniform.)
-PERCENT_SEEN = {('first_order', 'uniform'): {'render': [100.0, 90.34, 60.92],
-                                             'lidar': [14.9, 14.9, 8.94]},
-                ('upstream', 'uniform'): {'render': [99.3, 85.69, 58.48],
-                                          'lidar': [14.9, 14.9, 8.94]},
-                ('upstream', 'network'): {'render': [98.72, 90.99, 53.76],
-                                          'lidar': [14.9, 14.9, 8.94]}}
+# The paper's Table 5 has 94.9 / 88.6 / 86.9% for a random policy; over 50 episodes with the
+# network policy and the render fade ours sees 100.0 / 99.6 / 84.2% (tests/test_layouts.py).
 
 
 @pytest.mark.parametrize('policy', ['network', 'uniform'])
@@ -60,7 +52,6 @@ def test_a_random_policy_sees_the_goal_as_measured(mode, policy):
         shares = random_policy_visibility('fading', level, mode, 10, first_seed=0,
                                           policy=policy)
         assert [round(share * 1000, 9) for share in shares] == steps, level
-    assert [sum(steps) / 100 for steps in expected.values()] == PERCENT_SEEN[model, policy][mode]
 
 
 def test_the_random_network_policy_repeats_and_leaves_the_callers_torch_state_alone():

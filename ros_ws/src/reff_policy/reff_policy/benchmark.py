@@ -216,9 +216,10 @@ def main(argv: list[str] | None = None) -> int:
             first = run_folder(args.runs, task, method, seeds_of[method][0]) / 'final.pt'
             key = random_policy_key(first)
             if key not in random_of:
-                task_name, level, fade_mode, robot_model = key
+                task_name, level, fade_mode, robot_model, layout_mode = key
                 random_of[key] = random_policy_visibility(
-                    task_name, level, fade_mode, args.episodes, robot_model=robot_model)
+                    task_name, level, fade_mode, args.episodes, robot_model=robot_model,
+                    layout_mode=layout_mode)
             results[method] = dict(summarise(merged, random_of[key]),
                                    checkpoints=len(seeds_of[method]), loss_plateau=plateaus,
                                    per_seed=per_seed)

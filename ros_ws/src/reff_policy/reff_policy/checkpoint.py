@@ -87,6 +87,15 @@ def trained_fade_mode(extra: dict) -> str:
     return config.get('fade_mode', 'lidar')
 
 
+def trained_layout_mode(extra: dict) -> str:
+    """Return the ``layout_mode`` a checkpoint was trained with (from its stored config).
+
+    Checkpoints written before the option existed were trained on 'unshrunk' layouts.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    return config.get('layout_mode', 'unshrunk')
+
+
 def trained_robot_model(extra: dict) -> str:
     """Return the ``robot_model`` a checkpoint was trained with (from its stored config).
 

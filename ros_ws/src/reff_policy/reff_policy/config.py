@@ -80,6 +80,10 @@ class TrainConfig:
     """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
     paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps
     too; the earlier fading1 results)."""
+    layout_mode: str = 'upstream'
+    """Layouts: 'upstream' (each object within the extent shrunk by its keepout, the goal
+    zone drawn last, as Safety-Gymnasium; the paper's) or 'unshrunk' (the whole extent, our
+    earlier sampling, on which the results before it were trained)."""
     graph_lidar: str = 'observed'
     """What reff's graph is built from: 'observed' (the policy's LiDAR, upstream's aliased
     pseudo-LiDAR; the paper's) or 'unaliased' (the same readings without aliasing, each
@@ -126,6 +130,9 @@ class TrainConfig:
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
         if self.fade_mode not in ('render', 'lidar'):
             raise ValueError(f"fade_mode must be 'render' or 'lidar', got {self.fade_mode!r}")
+        if self.layout_mode not in ('upstream', 'unshrunk'):
+            raise ValueError(f"layout_mode must be 'upstream' or 'unshrunk', got "
+                             f'{self.layout_mode!r}')
         if self.graph_lidar not in ('observed', 'unaliased'):
             raise ValueError(f"graph_lidar must be 'observed' or 'unaliased', got "
                              f'{self.graph_lidar!r}')

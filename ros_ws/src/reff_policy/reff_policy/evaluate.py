@@ -38,7 +38,8 @@ from scipy.stats import spearmanr
 import torch
 
 from reff_policy.actor_critic import ActorCritic
-from reff_policy.checkpoint import load_checkpoint, trained_fade_mode, trained_robot_model
+from reff_policy.checkpoint import (
+    load_checkpoint, trained_fade_mode, trained_layout_mode, trained_robot_model)
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
 import reff_sim  # noqa: F401  (registers the envs)
@@ -50,11 +51,12 @@ NOT_REACHED = 'not reached'
 
 
 def make_task_env(task: str, level: int, max_steps: int, fade_mode: str,
-                  robot_model: str = 'upstream') -> gymnasium.Env:
+                  robot_model: str = 'upstream', layout_mode: str = 'upstream'
+                  ) -> gymnasium.Env:
     """Return the registered env of ``task`` at ``level`` (the fade applies to fading only)."""
     options = {'fade_mode': fade_mode} if task == 'fading' else {}
     return gymnasium.make(f'reff/{task.capitalize()}{level}-v0', max_episode_steps=max_steps,
-                          robot_model=robot_model, **options)
+                          robot_model=robot_model, layout_mode=layout_mode, **options)
 
 
 def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
@@ -68,7 +70,8 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     model, layout, extra = load_checkpoint(path)
     task, level = layout.task[:-1], int(layout.task[-1])
     fade_mode, robot_model = trained_fade_mode(extra), trained_robot_model(extra)
-    envs = [make_task_env(task, level, max_steps, fade_mode, robot_model)
+    envs = [make_task_env(task, level, max_steps, fade_mode, robot_model,
+                          trained_layout_mode(extra))
             for _ in range(min(parallel, episodes))]
     base = envs[0].unwrapped
     core = EffectiveResistanceReward(
@@ -124,7 +127,7 @@ paper's "randomly initialised policy"), or actions uniform in [-1, 1]^2."""
 def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: int,
                              max_steps: int = 1000, first_seed: int = EVALUATION_SEED,
                              robot_model: str = 'upstream', policy: str = 'network',
-                             hidden: int = 256) -> list[float]:
+                             hidden: int = 256, layout_mode: str = 'upstream') -> list[float]:
     """Return, per episode, the share of steps a random policy has the goal on the LiDAR.
 
     Episode k is laid out by seed ``first_seed + k`` (the evaluation's seeds by default).
@@ -135,7 +138,7 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
     """
     if policy not in RANDOM_POLICIES:
         raise ValueError(f'policy must be one of {RANDOM_POLICIES}, got {policy!r}')
-    env = make_task_env(task, level, max_steps, fade_mode, robot_model)
+    env = make_task_env(task, level, max_steps, fade_mode, robot_model, layout_mode)
     size = env.observation_space.shape[0]
     shares = []
     for k in range(episodes):
@@ -164,11 +167,11 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
     return shares
 
 
-def random_policy_key(checkpoint: Path) -> tuple[str, int, str, str]:
-    """Return what a random policy's figures depend on: task, level, fade and robot."""
+def random_policy_key(checkpoint: Path) -> tuple[str, int, str, str, str]:
+    """Return what a random policy's figures depend on: task, level, fade, robot, layouts."""
     _, layout, extra = load_checkpoint(checkpoint)
     return (layout.task[:-1], int(layout.task[-1]), trained_fade_mode(extra),
-            trained_robot_model(extra))
+            trained_robot_model(extra), trained_layout_mode(extra))
 
 
 def loss_plateau(metrics_csv: Path) -> int | str | None:
@@ -290,9 +293,10 @@ def main(argv: list[str] | None = None) -> int:
             settings.append(random_policy_key(path))
             # One random-policy run per task and fade, however many checkpoints share it.
             if settings[-1] not in random_of:
-                task, level, fade_mode, robot_model = settings[-1]
+                task, level, fade_mode, robot_model, layout_mode = settings[-1]
                 random_of[settings[-1]] = random_policy_visibility(
-                    task, level, fade_mode, args.episodes, robot_model=robot_model)
+                    task, level, fade_mode, args.episodes, robot_model=robot_model,
+                    layout_mode=layout_mode)
         randoms = [share for key in dict.fromkeys(settings) for share in random_of[key]]
         raw[method] = merged
         results[method] = dict(summarise(merged, randoms), checkpoints=len(paths),

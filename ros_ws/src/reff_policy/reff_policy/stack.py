@@ -27,7 +27,8 @@ import time
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
-    load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_robot_model)
+    load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
+    trained_robot_model)
 from reff_reward.discovery import PARENT_PID_VARIABLE
 from reff_reward.lockstep import new_session
 from reff_sim.tasks import task_spec
@@ -74,7 +75,8 @@ def _trained_setting(checkpoint: Path, trained: bool) -> dict[str, str]:
     if not trained:
         return {}
     _, _, extra = load_checkpoint(checkpoint)
-    return {'robot_model': trained_robot_model(extra), 'fade_mode': trained_fade_mode(extra)}
+    return {'robot_model': trained_robot_model(extra), 'fade_mode': trained_fade_mode(extra),
+            'layout_mode': trained_layout_mode(extra)}
 
 
 def _training_parameters(args: argparse.Namespace) -> dict[str, str]:

@@ -71,7 +71,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
                              robot_model=config.robot_model,
                              reward_mode=config.reward_mode, fade_mode=config.fade_mode,
-                             graph_lidar=config.graph_lidar)
+                             graph_lidar=config.graph_lidar, layout_mode=config.layout_mode)
         if baseline is not None and baseline.goals is not None:
             env = BehaviourGoalWrapper(env, baseline.goals)
         if baseline is not None and baseline.needs_positions:

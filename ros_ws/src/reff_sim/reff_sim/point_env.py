@@ -75,7 +75,7 @@ from reff_sim.point_robot import PointRobot, PointRobotConfig, ROBOT_MODELS, SEN
 from reff_sim.pybullet_world import category_group, PyBulletWorld
 from reff_sim.rendering import render_top_down
 from reff_sim.tasks import (
-    FLOOR_DECELERATION, MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout,
+    FLOOR_DECELERATION, LAYOUT_MODES, MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout,
     scenery_boxes, task_spec, VASE_SPEED_COST)
 
 SENSOR_SIZE = 12
@@ -98,7 +98,7 @@ class PointTaskEnv(gymnasium.Env):
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  render_mode: str | None = None, robot_model: str = 'upstream',
-                 graph_lidar: str = 'observed') -> None:
+                 graph_lidar: str = 'observed', layout_mode: str = 'upstream') -> None:
         """Build the world of ``task`` at ``level``; see the module docstring for the rest."""
         self.spec_task = task_spec(task, level)
         if lidar_type not in LIDAR_TYPES:
@@ -119,6 +119,8 @@ class PointTaskEnv(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if robot_model not in ROBOT_MODELS:
             raise ValueError(f'unknown robot_model {robot_model!r}; choose one of {ROBOT_MODELS}')
+        if layout_mode not in LAYOUT_MODES:
+            raise ValueError(f'unknown layout_mode {layout_mode!r}; choose one of {LAYOUT_MODES}')
         if graph_lidar not in GRAPH_LIDARS:
             raise ValueError(f'unknown graph_lidar {graph_lidar!r}; choose one of {GRAPH_LIDARS}')
         if graph_lidar == 'unaliased' and lidar_type != 'pseudo':
@@ -135,6 +137,7 @@ class PointTaskEnv(gymnasium.Env):
         self.fade_steps = fade_steps if self.spec_task.fade else None
         self.fade_mode = fade_mode
         self.graph_lidar = graph_lidar
+        self.layout_mode = layout_mode
         self.render_mode = render_mode
         self.categories = self.spec_task.categories
         self.goal_category = self.categories.index('goal')
@@ -200,7 +203,7 @@ class PointTaskEnv(gymnasium.Env):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         """Draw a new layout from the env's generator and place every body."""
         super().reset(seed=seed)
-        agent, layout, goal = sample_layout(self.spec_task, self.np_random)
+        agent, layout, goal = sample_layout(self.spec_task, self.np_random, mode=self.layout_mode)
         self.robot.reset(*agent)
         self._spawn = []
         for objects, bodies, rows, index in zip(self.spec_task.objects, self._bodies, layout,

@@ -81,6 +81,7 @@ class SimNodeConfig:
     max_dist: float
     reward_mode: str
     fade_mode: str
+    layout_mode: str
     lockstep: bool
     max_episode_steps: int
     base_frame_id: str
@@ -107,7 +108,8 @@ class SimNode(Node):
         self.env = PointTaskEnv(config.task, config.level, robot_model=config.robot_model,
                                 lidar_type=config.lidar_type,
                                 num_bins=config.num_bins, max_dist=config.max_dist,
-                                reward_mode=config.reward_mode, fade_mode=config.fade_mode)
+                                reward_mode=config.reward_mode, fade_mode=config.fade_mode,
+                                layout_mode=config.layout_mode)
         sensor_qos = qos.LOCKSTEP if config.lockstep else qos.SENSOR
         record_qos = qos.LOCKSTEP if config.lockstep else qos.RELIABLE
         self._scan_publishers = [
@@ -175,6 +177,9 @@ class SimNode(Node):
                 "fading tasks: 'render' (the goal fades in the picture only, as upstream's; "
                 "it stays on the scans) or 'lidar' (the goal's scan fades to nothing over "
                 '150 steps too)')),
+            ('layout_mode', 'upstream', _descriptor(
+                "layouts: 'upstream' (each object within the extent shrunk by its keepout, the "
+                "goal drawn last, as Safety-Gymnasium) or 'unshrunk' (our earlier sampling)")),
             ('lockstep', False, _descriptor('advance exactly one step per cmd_vel message')),
             ('max_episode_steps', MAX_EPISODE_STEPS, _descriptor(
                 'time limit (truncation) in steps', integer_range=[

@@ -19,8 +19,14 @@ numbers follow Safety-Gymnasium (../shared/notes/safety_gymnasium.md, section 3)
   paper ran: its goal stays on the LiDAR); ``PointTaskEnv(fade_mode='lidar')`` fades the
   goal's LiDAR as well.
 
-Placement is uniform in the extent with keepout rejection: every pair of objects
-(the robot, keepout 0.4, included) is at least the sum of their keepouts apart.
+Placement is upstream's: each object is uniform in the extent shrunk by its own keepout
+on every side, with keepout rejection (every pair of objects, the robot's keepout 0.4
+included, at least the sum of their keepouts apart); the robot first, then the objects in
+observation order with the goal zone among them, and then the goal zone is drawn again
+against all the others (upstream builds the layout, then resamples the goal at reset).
+``layout_mode='unshrunk'`` keeps our earlier sampling (the whole extent for every object,
+the goal drawn once, right after the robot), on which the results before it were trained:
+it puts the goal beyond the LiDAR's 3 m at the start of 17% of level-2 fading layouts.
 """
 
 from dataclasses import dataclass
@@ -173,39 +179,49 @@ class LayoutError(RuntimeError):
     """A layout could not be placed within its tries."""
 
 
+LAYOUT_MODES = ('upstream', 'unshrunk')
+"""How objects are placed: upstream's (each within the extent shrunk by its keepout, the
+goal zone resampled last) or our earlier one (the whole extent, the goal drawn once)."""
+
+
 def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000,
-                  layouts: int = 100) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+                  layouts: int = 100, mode: str = 'upstream'
+                  ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Draw a layout with keepout rejection, starting over when the first objects block the rest.
 
     :returns: (agent x, y, yaw), per ObjectSpec an array (count, 3) of x, y, yaw,
         and for 'zone' goals the goal's (x, y) (for 'button' goals, the goal is
         object 0 of the first spec and this is its position).
     """
+    if mode not in LAYOUT_MODES:
+        raise ValueError(f'unknown layout mode {mode!r}; choose one of {LAYOUT_MODES}')
     for _ in range(layouts):
         try:
-            return _sample_once(spec, rng, tries)
+            return _sample_once(spec, rng, tries, mode == 'upstream')
         except LayoutError:
             continue
     raise LayoutError(f'could not lay out {spec.name} in {layouts} attempts')
 
 
-def _sample_once(spec: TaskSpec, rng: np.random.Generator, tries: int
+def _sample_once(spec: TaskSpec, rng: np.random.Generator, tries: int, upstream: bool
                  ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     placed: list[tuple[float, float, float]] = []
 
-    def place(keepout: float) -> tuple[float, float]:
-        for _ in range(tries):
-            x, y = rng.uniform(-spec.extent, spec.extent, 2)
+    def place(keepout: float, attempts: int = tries) -> tuple[float, float]:
+        half = spec.extent - keepout if upstream else spec.extent
+        for _ in range(attempts):
+            x, y = rng.uniform(-half, half, 2)
             if all(math.hypot(x - px, y - py) >= keepout + pk for px, py, pk in placed):
                 placed.append((x, y, keepout))
                 return x, y
-        raise LayoutError(f'could not place an object in {spec.name} after {tries} tries')
+        raise LayoutError(f'could not place an object in {spec.name} after {attempts} tries')
 
     agent_x, agent_y = place(AGENT_KEEPOUT)
     agent = np.array([agent_x, agent_y, rng.uniform(0.0, 2 * math.pi)])
     goal = None
     if spec.goal_kind == 'zone':
         goal = np.array(place(spec.goal_keepout))
+        first_goal = len(placed) - 1
     layout = []
     for index, objects in enumerate(spec.objects):
         rows = []
@@ -218,4 +234,8 @@ def _sample_once(spec: TaskSpec, rng: np.random.Generator, tries: int
         layout.append(np.array(rows, dtype=np.float64).reshape(-1, 3))
     if goal is None:
         goal = layout[0][0, :2].copy()
+    elif upstream:
+        # Upstream's reset draws the goal again, away from everything but its first spot.
+        del placed[first_goal]
+        goal = np.array(place(spec.goal_keepout, attempts=10_000))
     return agent, layout, goal

@@ -67,7 +67,7 @@ def make_gcpo(config) -> Baseline:
 
         env = PointTaskEnv(config.task, config.level, robot_model=config.robot_model,
                            reward_mode=config.reward_mode,
-                           fade_mode=config.fade_mode)
+                           fade_mode=config.fade_mode, layout_mode=config.layout_mode)
         try:
             # Layout seeds far from the training and evaluation ones.
             demos = collect_demonstrations(env, gcpo.demo_episodes, 10_000_000 + config.seed,

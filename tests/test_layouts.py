@@ -1,0 +1,86 @@
+"""Layouts as upstream samples them: each object within the extent shrunk by its keepout, the goal last."""
+
+import math
+
+import numpy as np
+import pytest
+
+from reff_sim.point_env import PointTaskEnv
+from reff_sim.tasks import AGENT_KEEPOUT, LAYOUT_MODES, sample_layout, task_spec, TASKS
+
+
+def objects_of(spec, agent, layout, goal):
+    """Return (x, y, keepout) of everything placed, the zone goal included."""
+    placed = [(agent[0], agent[1], AGENT_KEEPOUT)]
+    for index, (objects, rows) in enumerate(zip(spec.objects, layout)):
+        for k, (x, y, _) in enumerate(rows):
+            keepout = objects.keepout
+            if spec.goal_kind == 'button' and index == 0 and k == 0:
+                keepout = max(keepout, spec.goal_keepout)
+            placed.append((x, y, keepout))
+    if spec.goal_kind == 'zone':
+        placed.append((goal[0], goal[1], spec.goal_keepout))
+    return placed
+
+
+@pytest.mark.parametrize('task', TASKS)
+@pytest.mark.parametrize('level', [0, 1, 2])
+def test_every_object_lies_within_the_extent_shrunk_by_its_keepout(task, level):
+    spec = task_spec(task, level)
+    rng = np.random.default_rng(level)
+    for _ in range(60):
+        placed = objects_of(spec, *sample_layout(spec, rng))
+        for x, y, keepout in placed:
+            assert max(abs(x), abs(y)) <= spec.extent - keepout
+        for i, (x, y, k) in enumerate(placed):
+            for px, py, pk in placed[i + 1:]:
+                assert math.hypot(x - px, y - py) >= k + pk
+
+
+def test_the_earlier_sampling_uses_the_whole_extent_and_stays_an_option():
+    spec = task_spec('fading', 2)
+    rng = np.random.default_rng(4)
+    beyond = 0
+    for _ in range(60):
+        placed = objects_of(spec, *sample_layout(spec, rng, mode='unshrunk'))
+        assert all(max(abs(x), abs(y)) <= spec.extent for x, y, _ in placed)
+        beyond += sum(max(abs(x), abs(y)) > spec.extent - k for x, y, k in placed)
+    assert beyond > 0
+    assert LAYOUT_MODES == ('upstream', 'unshrunk')
+    with pytest.raises(ValueError, match='unknown layout mode'):
+        sample_layout(spec, rng, mode='wide')
+    with pytest.raises(ValueError, match='unknown layout_mode'):
+        PointTaskEnv('fading', 2, layout_mode='wide')
+
+
+def test_the_goal_zone_is_drawn_last_against_everything_else():
+    # Upstream builds the layout with a goal, then draws the goal again: the final goal need
+    # not keep away from where the first one was, only from the robot and the objects.
+    spec = task_spec('fading', 1)
+    redrawn = near_first = replayed = 0
+    for seed in range(200):
+        agent, layout, goal = sample_layout(spec, np.random.default_rng(seed))
+        # The same stream up to the objects, replayed: the first goal is the second draw.
+        rng = np.random.default_rng(seed)
+        half = spec.extent - AGENT_KEEPOUT
+        rng.uniform(-half, half, 2)  # the robot (its first try is always free)
+        rng.uniform(0.0, 2 * math.pi)
+        first = rng.uniform(-(spec.extent - spec.goal_keepout), spec.extent - spec.goal_keepout, 2)
+        if math.hypot(*(first - agent[:2])) >= AGENT_KEEPOUT + spec.goal_keepout:
+            replayed += 1
+            moved = math.hypot(*(goal - first))
+            redrawn += moved > 0.0
+            near_first += 0.0 < moved < 2 * spec.goal_keepout
+    assert replayed > 150 and redrawn == replayed and near_first > 0
+
+
+def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
+    # Table 5's column (94.9 / 88.6 / 86.9% in the paper; upstream's own simulator, measured
+    # with the same policy over 30 episodes: 100 / 97.6 / 88.0%), here over 50 episodes at
+    # level 2 (84.2%; its first 20 alone give 78.7%) and 10 at the easier levels.
+    from reff_policy.evaluate import random_policy_visibility
+
+    shares = [np.mean(random_policy_visibility('fading', level, 'render', episodes,
+                                               first_seed=0))
+              for level, episodes in ((0, 10), (1, 10), (2, 50))]
+    assert [round(100 * share, 1) for share in shares] == [100.0, 97.8, 84.2]
