@@ -46,7 +46,7 @@ demo-real: $(RUNTIME_STAMP)
 	  { echo "make demo-real: the real recording is missing at $(REAL_SCANS); set REAL_SCANS=..." >&2; exit 1; }
 	$(VENV)/bin/scan_trace $(REAL_SCANS)/ccny_scan_tools_demo_ros2 --every 20
 
-# Regenerates bags/sample_navigation1 (used by the tests and the README).
+# Regenerates bags/sample_navigation1 (used by the tests and docs/bags.md).
 sample-bag: $(RUNTIME_STAMP)
 	rm -rf bags/sample_navigation1
 	$(VENV)/bin/reff_demo --episodes 2 --seed 1 --bag bags/sample_navigation1 \
@@ -96,7 +96,7 @@ colcon: $(STAMP)
 	  echo "installed into $$d/install"
 
 # Also removes kernels Numba cached beside the sources before reff_reward.kernel_cache (unused
-# now); the keyed cache itself is in ~/.cache/reff/numba (see the README's Development).
+# now); the keyed cache itself is in ~/.cache/reff/numba (see docs/development.md).
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
 	find ros_ws/src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete

@@ -1,1 +1,1 @@
-"""reff_policy: see the package README section in the repository's README.md."""
+"""reff_policy: PPO, the baselines, the policy node, training, evaluation and the grid (docs/training.md)."""

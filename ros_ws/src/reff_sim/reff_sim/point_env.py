@@ -21,7 +21,7 @@ Reward (``reward_mode``):
 * ``sparse``, the paper's (section 5): the progress term only at steps with
   ``t % sparse_every == 0`` (K = 25), the goal bonus whenever it is reached, both
   scaled by ``sparse_scale`` (10). Keeping the bonus every step is our reading of
-  section 3.1 ("a positive reward only for reaching the goal") and A.6 (README, training).
+  section 3.1 ("a positive reward only for reaching the goal") and A.6 (docs/training.md).
 
 ``cost_coefficient`` (default 0.1) subtracts ``cost_coefficient * cost`` from the
 reward, cost being 1 on a step with any violation (upstream's indicator).

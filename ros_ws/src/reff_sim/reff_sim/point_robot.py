@@ -26,7 +26,7 @@ Two dynamics models (``ROBOT_MODELS``):
 ``cmd_vel``: linear.x = a0 * max_speed, angular.z = a1 * max_yaw_rate, both ways, so a
 command is the action exactly. They are the top speed and yaw rate of both models
 (upstream's are gear * force_limit / damping = 1.5 and 3.0); under ``upstream`` the
-speed reached is not linear in the command (see the README's simulator section).
+speed reached is not linear in the command (docs/simulator.md).
 
 Sensors, 12 values in the body frame (x forward, y left, z up; REP 103):
 accelerometer (m/s^2, gravity included, so +9.81 on z at rest), velocimeter
