@@ -23,7 +23,7 @@ from reff_policy.baselines.mega import (
 from reff_policy.baselines.ngu import (
     episodic_novelty, lifelong_modulation, nearest_squared_distances, NGUBonus)
 from reff_policy.baselines.surprise import (
-    eta, gaussian_log_likelihood, LearningProgressBonus, SurprisalBonus)
+    gaussian_log_likelihood, LearningProgressBonus, ReplayPool, SurprisalBonus, weighted_bonus)
 from reff_policy.baselines.transitions import RunningMeanStd, Transitions
 from reff_policy.config import BASELINES, config_from_arguments, parser_for, TrainConfig
 from reff_policy.train import Trainer
@@ -65,12 +65,38 @@ def test_gaussian_log_likelihood_is_the_normal_density():
                                rtol=1e-5)
 
 
-def test_eta_divides_by_the_mean_extrinsic_reward_above_one():
-    assert eta(0.1, torch.tensor([0.5, -0.5])) == pytest.approx(0.1)
-    assert eta(0.1, torch.tensor([4.0, 4.0])) == pytest.approx(0.025)
-    assert eta(0.1, torch.tensor([-8.0])) == pytest.approx(0.0125)
+def test_the_bonus_is_weighted_by_its_own_mean_as_the_authors_code_does():
+    # Mean 0.5: weight eta_0, no shift.
+    np.testing.assert_allclose(weighted_bonus(torch.tensor([0.0, 1.0]), 0.1), [0.0, 0.1])
+    # Mean 4: divided by 4 (it no longer depends on r_ext at all).
+    np.testing.assert_allclose(weighted_bonus(torch.tensor([2.0, 6.0]), 0.1), [0.05, 0.15])
+    # Mean -8: divided by 8, then shifted up by 0.1 * 8 / 8, so the mean is 0.
+    shifted = weighted_bonus(torch.tensor([-4.0, -12.0]), 0.1)
+    np.testing.assert_allclose(shifted, [0.05, -0.05])
+    # Mean -0.5: not divided, shifted by 0.1 * 0.5.
+    np.testing.assert_allclose(weighted_bonus(torch.tensor([-1.0, 0.0]), 0.1), [-0.05, 0.05])
     with pytest.raises(ValueError, match='eta0'):
-        eta(-1.0, torch.tensor([0.0]))
+        weighted_bonus(torch.tensor([0.0]), -1.0)
+
+
+def test_the_replay_pool_keeps_the_last_transitions_and_samples_them():
+    pool = ReplayPool(5, 1, 1)
+    for start in (0, 3, 6):
+        values = torch.arange(start, start + 3, dtype=torch.float32)[:, None]
+        pool.add(values, -values, values + 0.5)
+    assert pool.count == 5
+    assert sorted(pool.observations[:, 0].tolist()) == [4.0, 5.0, 6.0, 7.0, 8.0]
+    np.testing.assert_array_equal(pool.actions, -pool.observations)
+    np.testing.assert_array_equal(pool.next_observations, pool.observations + 0.5)
+    everything = pool.sample(10, torch.Generator().manual_seed(0))
+    assert sorted(everything[0][:, 0].tolist()) == [4.0, 5.0, 6.0, 7.0, 8.0]
+    observations, actions, following = pool.sample(3, torch.Generator().manual_seed(0))
+    assert observations.shape == (3, 1) and set(observations[:, 0].tolist()) <= {
+        4.0, 5.0, 6.0, 7.0, 8.0}
+    np.testing.assert_array_equal(following, observations + 0.5)
+    big = ReplayPool(4, 1, 1)
+    big.add(torch.arange(10.0)[:, None], torch.zeros(10, 1), torch.zeros(10, 1))
+    assert sorted(big.observations[:, 0].tolist()) == [6.0, 7.0, 8.0, 9.0]
 
 
 def _linear_world(count, rng, shift=0.0):
@@ -85,13 +111,22 @@ def test_surprisal_falls_where_the_model_learnt_and_stays_high_elsewhere():
     config = SurpriseConfig(eta0=1.0, bonus_clip=1e9, epochs=40, minibatch_size=256)
     bonus = SurprisalBonus(2, 2, config, seed=0)
     batch = transitions(*_linear_world(2000, rng))
-    before = bonus.compute(batch).mean()
+
+    def surprisal(transitions_):
+        # The raw -log P before the weighting (which rescales each rollout by its own mean).
+        return -bonus._log_likelihood(bonus.model, transitions_).mean().item()
+
+    before = surprisal(batch)
     for _ in range(3):
         bonus.update(batch)
-    after = bonus.compute(batch).mean()
-    novel = bonus.compute(transitions(*_linear_world(2000, rng, shift=1.5))).mean()
+    after = surprisal(batch)
+    novel = surprisal(transitions(*_linear_world(2000, rng, shift=1.5)))
     assert after < before - 2.0
     assert novel > after + 5.0
+    # What the trainer gets is that surprisal weighted: eta_0 / max(1, |mean|), shifted.
+    raw = -bonus._log_likelihood(bonus.model, batch)
+    np.testing.assert_allclose(bonus.compute(batch).ravel(),
+                               weighted_bonus(raw, 1.0).numpy(), rtol=1e-6, atol=1e-7)
 
 
 def test_surprisal_is_clipped_and_finite():
@@ -108,11 +143,15 @@ def test_learning_progress_is_positive_after_learning_and_uses_the_model_z_back(
     config = SurpriseConfig(eta0=1.0, bonus_clip=1e9, epochs=30, minibatch_size=256, z=2)
     bonus = LearningProgressBonus(2, 2, config, seed=0)
     batch = transitions(*_linear_world(2000, rng))
-    assert np.allclose(bonus.compute(batch), 0.0)  # now and z back are the same model
-    for _ in range(4):
+    # No bonus until a fitted model z iterations old exists: never against the untrained one.
+    for fitted in range(3):
+        assert len(bonus.stream) == fitted
+        np.testing.assert_array_equal(bonus.compute(batch), 0.0)
         bonus.update(batch)
-    assert len(bonus.stream) == 3  # z + 1 models: the oldest is z updates back
+    assert len(bonus.stream) == 3  # z + 1 fitted models: the oldest is z updates back
     assert bonus.compute(batch).mean() > 0.0
+    bonus.update(batch)
+    assert len(bonus.stream) == 3
 
 
 # ------------------------------------------------------------------ NGU
@@ -334,17 +373,19 @@ def test_baseline_options_on_the_command_line():
 
 @pytest.mark.parametrize('method', BASELINES)
 def test_each_baseline_trains_through_the_real_trainer(method, tmp_path):
-    config = TrainConfig(task='navigation', level=1, method=method, seed=3, total_steps=256,
+    # Three updates: SRL-Diff (z = 1) has its first fitted model one iteration old at the third.
+    config = TrainConfig(task='navigation', level=1, method=method, seed=3, total_steps=384,
                          num_envs=2, rollout_steps=64, minibatch_size=64, epochs=1,
                          output=str(tmp_path), tensorboard=False, max_episode_steps=40,
+                         srl=SurpriseConfig(z=1, fit_batch=256),
                          mega=MEGAConfig(warmup=10, keep_every=1),
                          gcpo=GCPOConfig(demo_episodes=3, bc_epochs=2))
     trainer = Trainer(config, quiet=True)
     metrics = trainer.run()
-    assert metrics['global_step'] == 256
+    assert metrics['global_step'] == 384
     with open(tmp_path / config.run_name / 'metrics.csv') as stream:
         rows = list(csv.DictReader(stream))
-    assert len(rows) == 2
+    assert len(rows) == 3
     for row in rows:
         for key in ('policy_loss', 'value_loss', 'intrinsic_per_step', 'bonus_seconds'):
             assert math.isfinite(float(row[key])), (key, row)

@@ -21,25 +21,31 @@ class SurpriseConfig:
     """SRL-Std and SRL-Diff (Achiam & Sastry 2017)."""
 
     eta0: float = 0.001
-    """Bonus weight eta_0; the paper's weight is eta = eta_0 / max(1, |mean r_ext|) of the
-    batch. eta_0 is ours: the surprisal of a 140-value observation is in the hundreds at
-    first, so 0.001 keeps the bonus per step below the sparse r_ext's scale."""
+    """Bonus weight eta_0 (the authors' exploration_lambda); the weight is eta_0 /
+    max(1, |mean bonus|) of the rollout, a negative mean shifted to 0 (the authors' code).
+    The value is tuned on the common bonus-weight grid (results/README.md)."""
     bonus_clip: float = 1.0
     """The weighted bonus is clipped to +-bonus_clip per step (ours; see surprise.py)."""
-    hidden: int = 64
-    """Width of the Gaussian MLP dynamics model's two hidden layers (ours)."""
+    hidden: int = 32
+    """Width of the Gaussian MLP dynamics model's two ReLU hidden layers (the authors'
+    (32, 32))."""
+    pool_size: int = 100_000
+    """Transitions kept in the dynamics model's replay pool (the authors' max_pool_size)."""
+    fit_batch: int = 10_000
+    """Transitions drawn from the pool for each fit (the authors' batch_size)."""
     learning_rate: float = 1e-3
-    """The dynamics model's Adam step (ours)."""
+    """The dynamics model's Adam step (ours; the authors take a KL-constrained step)."""
     epochs: int = 2
-    """Passes of the dynamics model over each rollout (the paper fits it per batch)."""
+    """Adam passes over each fit's batch (ours)."""
     minibatch_size: int = 1024
-    """Transitions per step of the dynamics model (ours)."""
+    """Transitions per Adam step of the dynamics model (ours)."""
     z: int = 10
-    """srl_diff: the older model is the one of z iterations before (the paper's k)."""
+    """srl_diff: the older model is the one fitted z iterations before (the paper's k;
+    ours: the authors' default lag is 1)."""
 
     def __post_init__(self) -> None:
-        _check_positive(self, 'eta0', 'bonus_clip', 'hidden', 'learning_rate', 'epochs',
-                        'minibatch_size', 'z')
+        _check_positive(self, 'eta0', 'bonus_clip', 'hidden', 'pool_size', 'fit_batch',
+                        'learning_rate', 'epochs', 'minibatch_size', 'z')
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,21 @@ and log-std predicted) is fitted online to every rollout by maximum likelihood.
   log P_phi_{t-z}(s' | s, a), phi_{t-z} being the model of z iterations before,
   kept in a stream of saved models.
 
-Both are weighted as that paper does, eta = eta_0 / max(1, |mean r_ext|) over the
-rollout, then clipped to +-``bonus_clip`` (ours: a dimension that first moves after
-the model learnt it still makes a surprisal of 1e4 and more, which would swamp the
-value targets). Adapted on-policy: the model is refitted after each PPO iteration by a
-few Adam epochs (the paper takes a KL-constrained step on it instead).
-Observations are standardised by running statistics that live inside each
-saved model, so an old model scores with the statistics it was fitted under.
+Both are weighted as the authors' code does (:func:`weighted_bonus`): the raw bonus b of
+the rollout is scaled by eta_0 / max(1, |mean b|), and where mean b is negative, shifted
+up by eta_0 * |mean b| / max(1, |mean b|) so that its mean is not negative (their
+``normalize_bonus`` and ``nonnegative_bonus_mean``). It is then clipped to
++-``bonus_clip`` (ours: a dimension that first moves after the model learnt it still makes
+a surprisal of 1e4 and more, which would swamp the value targets).
+
+The model is fitted as theirs is, on a replay pool of the last ``pool_size`` transitions
+(100k), a random ``fit_batch`` (10k) of them after each PPO iteration; where they take a
+KL-constrained step, ours takes ``epochs`` Adam passes over that batch. SRL-Diff compares
+with the model of z iterations before only once one exists: until z fitted models have
+been saved its bonus is 0 (theirs compares with the untrained model until its queue
+fills, which pays a large positive bonus while the model learns). Observations are
+standardised by running statistics that live inside each saved model, so an old model
+scores with the statistics it was fitted under.
 """
 
 from collections import deque
@@ -38,11 +46,51 @@ STD_FLOOR = 0.01
 likelihood explode when it first does."""
 
 
-def eta(eta0: float, extrinsic: torch.Tensor) -> float:
-    """Return the bonus weight eta_0 / max(1, |mean r_ext|) (Achiam & Sastry, section 4)."""
+def weighted_bonus(raw: torch.Tensor, eta0: float) -> torch.Tensor:
+    """Return the rollout's bonus as the authors weight it.
+
+    ``eta0 * raw / max(1, |mean raw|)``, minus ``eta0 * min(0, mean raw / max(1, |mean
+    raw|))``: the weight falls as the bonus grows (Achiam & Sastry, section 4, eta =
+    eta_0 / max(1, |mean r_int|)), and a negative mean is shifted to 0.
+    """
     if not eta0 >= 0:
         raise ValueError(f'eta0 must be >= 0, got {eta0}')
-    return float(eta0 / max(1.0, abs(float(extrinsic.float().mean()))))
+    mean = float(raw.double().mean())
+    scale = max(1.0, abs(mean))
+    return eta0 * raw / scale - eta0 * min(0.0, mean / scale)
+
+
+class ReplayPool:
+    """The last ``size`` transitions (s, a, s'), oldest overwritten first."""
+
+    def __init__(self, size: int, observation_size: int, action_size: int) -> None:
+        """Allocate the pool."""
+        self.observations = torch.zeros(size, observation_size)
+        self.actions = torch.zeros(size, action_size)
+        self.next_observations = torch.zeros(size, observation_size)
+        self.size, self.count, self.top = size, 0, 0
+
+    def add(self, observations: torch.Tensor, actions: torch.Tensor,
+            next_observations: torch.Tensor) -> None:
+        """Append transitions (the true next observation at an episode's end)."""
+        for start in range(0, observations.shape[0], self.size):
+            part = slice(start, start + self.size)
+            count = observations[part].shape[0]
+            index = (self.top + torch.arange(count)) % self.size
+            self.observations[index] = observations[part]
+            self.actions[index] = actions[part]
+            self.next_observations[index] = next_observations[part]
+            self.top = (self.top + count) % self.size
+            self.count = min(self.size, self.count + count)
+
+    def sample(self, count: int, generator: torch.Generator
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Return ``count`` transitions drawn uniformly (all of them if fewer are held)."""
+        if self.count <= count:
+            index = torch.arange(self.count)
+        else:
+            index = torch.randint(self.count, (count,), generator=generator)
+        return self.observations[index], self.actions[index], self.next_observations[index]
 
 
 def gaussian_log_likelihood(target: torch.Tensor, mean: torch.Tensor,
@@ -59,8 +107,8 @@ class GaussianDynamicsModel(nn.Module):
         """Build the model with its own observation statistics."""
         super().__init__()
         self.network = nn.Sequential(
-            nn.Linear(observation_size + action_size, hidden), nn.Tanh(),
-            nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 2 * observation_size))
+            nn.Linear(observation_size + action_size, hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 2 * observation_size))
         self.register_buffer('observation_mean', torch.zeros(observation_size))
         self.register_buffer('observation_std', torch.ones(observation_size))
 
@@ -96,6 +144,7 @@ class SurprisalBonus(ExplorationBonus):
         self.model = GaussianDynamicsModel(observation_size, action_size, config.hidden)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate)
         self.statistics = RunningMeanStd((observation_size,))
+        self.pool = ReplayPool(config.pool_size, observation_size, action_size)
         self.generator = torch.Generator().manual_seed(seed)
         self.weight = 1.0
 
@@ -104,18 +153,22 @@ class SurprisalBonus(ExplorationBonus):
             return model.log_likelihood(batch.flat('observations'), batch.flat('actions'),
                                         batch.flat('next_observations'))
 
-    def compute(self, batch: Transitions) -> np.ndarray:
-        """Return eta * surprisal for each transition."""
-        surprisal = -self._log_likelihood(self.model, batch)
-        bonus = (eta(self.config.eta0, batch.extrinsic) * surprisal).clamp(
+    def _weighted(self, raw: torch.Tensor, batch: Transitions) -> np.ndarray:
+        bonus = weighted_bonus(raw, self.config.eta0).clamp(
             -self.config.bonus_clip, self.config.bonus_clip)
         return bonus.reshape(batch.ends.shape).numpy().astype(np.float64)
 
+    def compute(self, batch: Transitions) -> np.ndarray:
+        """Return the weighted surprisal of each transition."""
+        return self._weighted(-self._log_likelihood(self.model, batch), batch)
+
     def update(self, batch: Transitions) -> dict[str, float]:
-        """Refresh the statistics and fit the model to the rollout by maximum likelihood."""
-        observations, actions = batch.flat('observations'), batch.flat('actions')
-        next_observations = batch.flat('next_observations')
-        self.statistics.update(observations)
+        """Pool the rollout, refresh the statistics, fit the model on a batch of the pool."""
+        self.pool.add(batch.flat('observations'), batch.flat('actions'),
+                      batch.flat('next_observations'))
+        self.statistics.update(batch.flat('observations'))
+        observations, actions, next_observations = self.pool.sample(self.config.fit_batch,
+                                                                    self.generator)
         self.model.observation_mean.copy_(self.statistics.mean)
         self.model.observation_std.copy_(torch.sqrt(self.statistics.var).clamp(min=STD_FLOOR))
         count, size = observations.shape[0], self.config.minibatch_size
@@ -135,22 +188,24 @@ class SurprisalBonus(ExplorationBonus):
 
 
 class LearningProgressBonus(SurprisalBonus):
-    """SRL-Diff: r_int = log P_phi_t(s' | s, a) - log P_phi_{t-z}(s' | s, a), weighted by eta."""
+    """SRL-Diff: r_int = log P_phi_t(s' | s, a) - log P_phi_{t-z}(s' | s, a), weighted."""
 
     def __init__(self, observation_size: int, action_size: int, config: SurpriseConfig,
                  seed: int = 0) -> None:
-        """Create the model and the stream of its saved copies (up to z + 1)."""
+        """Create the model and the stream of its fitted copies (up to z + 1)."""
         super().__init__(observation_size, action_size, config, seed)
-        self.stream: deque[GaussianDynamicsModel] = deque([copy.deepcopy(self.model)],
-                                                          maxlen=config.z + 1)
+        self.stream: deque[GaussianDynamicsModel] = deque(maxlen=config.z + 1)
 
     def compute(self, batch: Transitions) -> np.ndarray:
-        """Return eta * (log-likelihood now - log-likelihood z models ago)."""
+        """Return the weighted (log-likelihood now - log-likelihood z fitted models ago).
+
+        0 until the stream holds a fitted model z iterations older than the current one.
+        """
+        if len(self.stream) <= self.config.z:
+            return np.zeros(tuple(batch.ends.shape))
         progress = (self._log_likelihood(self.model, batch)
                     - self._log_likelihood(self.stream[0], batch))
-        bonus = (eta(self.config.eta0, batch.extrinsic) * progress).clamp(
-            -self.config.bonus_clip, self.config.bonus_clip)
-        return bonus.reshape(batch.ends.shape).numpy().astype(np.float64)
+        return self._weighted(progress, batch)
 
     def update(self, batch: Transitions) -> dict[str, float]:
         """Fit the model, then save a copy of it into the stream."""
