@@ -171,3 +171,16 @@ def test_a_checkpoint_is_evaluated_with_the_robot_it_was_trained_with():
         env = make_task_env('navigation', 1, 10, 'render', model)
         assert env.unwrapped.robot.model == model
         env.close()
+
+
+def test_a_checkpoint_is_evaluated_on_the_layouts_it_was_trained_on():
+    from reff_policy.checkpoint import trained_layout_mode
+    from reff_policy.evaluate import make_task_env
+
+    # Checkpoints from before the option were trained on whole-extent layouts.
+    assert trained_layout_mode({}) == 'unshrunk'
+    assert trained_layout_mode({'config': json.dumps({'layout_mode': 'upstream'})}) == 'upstream'
+    for mode in ('unshrunk', 'upstream'):
+        env = make_task_env('navigation', 1, 10, 'render', 'upstream', mode)
+        assert env.unwrapped.layout_mode == mode
+        env.close()

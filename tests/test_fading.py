@@ -28,7 +28,7 @@ RANDOM_POLICY_STEPS_SEEN = {
                    2: [1000, 210, 1000, 1000, 1000, 1000, 1000, 205, 1000, 1000]},
         'lidar': {0: [149] * 4 + [312.368972746] + [149] * 5,
                   1: [149] * 10,
-                  2: [149] * 3 + [189.808917197] + [149] * 6}},
+                  2: [149] * 3 + [190.537084399] + [149] * 6}},
     ('upstream', 'uniform'): {
         'render': {0: [1000] * 10,
                    1: [963, 1000, 1000, 1000, 928, 1000, 1000, 924, 1000, 1000],
@@ -38,7 +38,7 @@ RANDOM_POLICY_STEPS_SEEN = {
                   2: [149, 72] + [149] * 8}},
 }
 # The paper's Table 5 has 94.9 / 88.6 / 86.9% for a random policy; over 50 episodes with the
-# network policy and the render fade ours sees 100.0 / 99.6 / 84.2% (tests/test_layouts.py).
+# network policy and the render fade ours sees 100.0 / 99.6 / 84.1% (tests/test_layouts.py).
 
 
 @pytest.mark.parametrize('policy', ['network', 'uniform'])

@@ -1,4 +1,4 @@
-"""The un-aliased graph option: R_eff from the pseudo-LiDAR without aliasing, the policy's unchanged."""
+"""The un-aliased graph option: R_eff from un-aliased readings, the policy's LiDAR unchanged."""
 
 import gymnasium
 import numpy as np

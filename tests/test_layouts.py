@@ -1,4 +1,4 @@
-"""Layouts as upstream samples them: each object within the extent shrunk by its keepout, the goal last."""
+"""Upstream's layouts: each object within the extent shrunk by its keepout, the goal drawn last."""
 
 import math
 
@@ -77,10 +77,10 @@ def test_the_goal_zone_is_drawn_last_against_everything_else():
 def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
     # Table 5's column (94.9 / 88.6 / 86.9% in the paper; upstream's own simulator, measured
     # with the same policy over 30 episodes: 100 / 97.6 / 88.0%), here over 50 episodes at
-    # level 2 (84.2%; its first 20 alone give 78.7%) and 10 at the easier levels.
+    # level 2 (84.1%; its first 20 alone give 78.7%) and 10 at the easier levels.
     from reff_policy.evaluate import random_policy_visibility
 
     shares = [np.mean(random_policy_visibility('fading', level, 'render', episodes,
                                                first_seed=0))
               for level, episodes in ((0, 10), (1, 10), (2, 50))]
-    assert [round(100 * share, 1) for share in shares] == [100.0, 97.8, 84.2]
+    assert [round(100 * share, 1) for share in shares] == [100.0, 97.8, 84.1]

@@ -203,11 +203,12 @@ def fixed_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     import torch
     torch.manual_seed(11)
     path = tmp_path_factory.mktemp('policy') / 'random.pt'
-    # Trained, it says, with the default robot: the stack runs the simulator with it, and
-    # the in-process replay uses the same default.
+    # Trained, it says, with the default robot and layouts: the stack runs the simulator with
+    # them, and the in-process replay uses the same defaults.
     save_checkpoint(path, ActorCritic(ObservationLayout('navigation1', CATEGORIES, 32).size),
                     ObservationLayout('navigation1', CATEGORIES, 32),
-                    {'config': json.dumps({'robot_model': 'upstream', 'fade_mode': 'render'})})
+                    {'config': json.dumps({'robot_model': 'upstream', 'fade_mode': 'render',
+                                           'layout_mode': 'upstream'})})
     return path
 
 

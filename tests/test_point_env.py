@@ -227,6 +227,7 @@ def test_a_blocked_layout_starts_over():
     spec = task_spec('navigation', 2)
     rng = np.random.default_rng(0)
     for _ in range(300):
+        # 20 draws per object: most level-2 layouts start over at least once.
         agent, layout, goal = sample_layout(spec, rng, tries=20)
         points = [agent[:2]] + [row[:2] for rows in layout for row in rows]
         gaps = [np.hypot(*(a - b)) for i, a in enumerate(points) for b in points[i + 1:]]

@@ -235,10 +235,13 @@ def test_the_simulator_runs_the_robot_and_fade_a_checkpoint_was_trained_with(tmp
         return node_commands(args, path, trained)['sim_node']
 
     new = sim_parameters({'config': json.dumps({'robot_model': 'upstream',
-                                                'fade_mode': 'render'})})
-    assert 'robot_model:=upstream' in new and 'fade_mode:=render' in new
-    # Checkpoints from before the options: the first-order robot and the LiDAR fade.
+                                                'fade_mode': 'render',
+                                                'layout_mode': 'upstream'})})
+    assert {'robot_model:=upstream', 'fade_mode:=render', 'layout_mode:=upstream'} <= set(new)
+    # Checkpoints from before the options: the first-order robot, the LiDAR fade, the
+    # whole-extent layouts.
     old = sim_parameters({})
-    assert 'robot_model:=first_order' in old and 'fade_mode:=lidar' in old
+    assert {'robot_model:=first_order', 'fade_mode:=lidar', 'layout_mode:=unshrunk'} <= set(old)
     # A random policy (no checkpoint given) runs the simulator's defaults.
-    assert not any(p.startswith(('robot_model', 'fade_mode')) for p in sim_parameters({}, False))
+    assert not any(p.startswith(('robot_model', 'fade_mode', 'layout_mode'))
+                   for p in sim_parameters({}, False))

@@ -39,4 +39,4 @@ def test_every_option_has_its_fields_docstring_as_help_with_the_default(capsys):
     shown = ' '.join(capsys.readouterr().out.split())
     assert ('--rollout-steps ROLLOUT_STEPS Steps per environment between updates' in shown)
     assert '--ngu-k NGU.K' in shown and '(default: 10)' in shown
-    assert 'Adam\'s step size (Table 2). (default: 0.0001)' in shown
+    assert "Adam's step size (Table 2). (default: 0.0001)" in shown

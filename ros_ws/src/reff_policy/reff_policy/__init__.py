@@ -1,1 +1,1 @@
-"""reff_policy: PPO, the baselines, the policy node, training, evaluation and the grid (docs/training.md)."""
+"""reff_policy: PPO, baselines, the policy node, training and evaluation (docs/training.md)."""

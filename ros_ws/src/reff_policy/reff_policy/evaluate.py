@@ -140,6 +140,9 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
         raise ValueError(f'policy must be one of {RANDOM_POLICIES}, got {policy!r}')
     env = make_task_env(task, level, max_steps, fade_mode, robot_model, layout_mode)
     size = env.observation_space.shape[0]
+    # One thread: a matmul split over threads rounds differently, and the figures repeat.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     shares = []
     for k in range(episodes):
         observation, _ = env.reset(seed=first_seed + k)
@@ -164,6 +167,7 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
             done = terminated or truncated
         shares.append(seen / steps)
     env.close()
+    torch.set_num_threads(threads)
     return shares
 
 

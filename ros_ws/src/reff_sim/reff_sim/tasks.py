@@ -185,9 +185,12 @@ goal zone resampled last) or our earlier one (the whole extent, the goal drawn o
 
 
 def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000,
-                  layouts: int = 100, mode: str = 'upstream'
+                  layouts: int = 10_000, mode: str = 'upstream'
                   ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Draw a layout with keepout rejection, starting over when the first objects block the rest.
+
+    ``tries`` draws per object, then the layout starts over, up to ``layouts`` times
+    (upstream's 10,000; its level-2 Button layouts in the shrunk extents need restarts).
 
     :returns: (agent x, y, yaw), per ObjectSpec an array (count, 3) of x, y, yaw,
         and for 'zone' goals the goal's (x, y) (for 'button' goals, the goal is
