@@ -21,24 +21,21 @@ from reff_sim.point_env import PointTaskEnv
 # random_policy_visibility).
 RANDOM_POLICY_STEPS_SEEN = {
     # The lidar fade hides the goal from step 150 on; a random policy that stumbles onto the
-    # goal ends its episode early, so a share can exceed 149 / 1000 (149 of 477 steps: 312.4).
+    # goal ends its episode early, so a share can exceed 149 / 1000 (149 of 441 steps: 337.9).
     ('upstream', 'network'): {
-        'render': {0: [1000] * 10,
-                   1: [1000] * 5 + [995, 1000, 782, 1000, 1000],
-                   2: [1000, 210, 1000, 1000, 1000, 1000, 1000, 205, 1000, 1000]},
-        'lidar': {0: [149] * 4 + [312.368972746] + [149] * 5,
-                  1: [149] * 10,
-                  2: [149] * 3 + [190.537084399] + [149] * 6}},
+        'render': {0: [1000] * 10, 1: [1000] * 10, 2: [1000, 979] + [1000] * 7 + [554]},
+        'lidar': {0: [149, 149, 337.868480726, 149, 149, 416.201117318, 650.655021834, 149,
+                      149, 149],
+                  1: [149] * 10, 2: [149] * 10}},
     ('upstream', 'uniform'): {
-        'render': {0: [1000] * 10,
-                   1: [963, 1000, 1000, 1000, 928, 1000, 1000, 924, 1000, 1000],
-                   2: [1000, 923, 1000, 1000, 1000, 1000, 1000, 677, 1000, 1000]},
-        'lidar': {0: [149] * 8 + [351.41509434, 149],
-                  1: [149] * 8 + [393.139841689, 149],
-                  2: [149, 72] + [149] * 8}},
+        'render': {0: [1000] * 10, 1: [418] + [1000] * 9,
+                   2: [326, 1000, 1000, 1000, 1000, 1000, 423, 1000, 1000, 469]},
+        'lidar': {0: [149, 313.025210084, 459.87654321, 149, 149, 149, 149, 149, 355.608591885,
+                      149],
+                  1: [149] * 10, 2: [149] * 10}},
 }
 # The paper's Table 5 has 94.9 / 88.6 / 86.9% for a random policy; over 50 episodes with the
-# network policy and the render fade ours sees 100.0 / 99.6 / 84.1% (tests/test_layouts.py).
+# network policy and the render fade ours sees 90.0% at level 2 (tests/test_layouts.py).
 
 
 @pytest.mark.parametrize('policy', ['network', 'uniform'])

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from reff_sim.point_env import PointTaskEnv
-from reff_sim.tasks import AGENT_KEEPOUT, LAYOUT_MODES, sample_layout, task_spec, TASKS
+from reff_sim.tasks import (
+    _upstream_centres, AGENT_KEEPOUT, LAYOUT_MODES, LayoutError, sample_layout, task_spec, TASKS)
 
 
 def objects_of(spec, agent, layout, goal):
@@ -55,32 +56,38 @@ def test_the_earlier_sampling_uses_the_whole_extent_and_stays_an_option():
 
 def test_the_goal_zone_is_drawn_last_against_everything_else():
     # Upstream builds the layout with a goal, then draws the goal again: the final goal need
-    # not keep away from where the first one was, only from the robot and the objects.
+    # not keep away from where the first one was, only from the robot and the objects. The
+    # same seed without the redraw gives the same layout but for the goal's first spot.
     spec = task_spec('fading', 1)
-    redrawn = near_first = replayed = 0
+    keepouts = np.array([AGENT_KEEPOUT, spec.goal_keepout]
+                        + [o.keepout for o in spec.objects for _ in range(o.count)])
+    near_first = 0
     for seed in range(200):
-        agent, layout, goal = sample_layout(spec, np.random.default_rng(seed))
-        # The same stream up to the objects, replayed: the first goal is the second draw.
-        rng = np.random.default_rng(seed)
-        half = spec.extent - AGENT_KEEPOUT
-        rng.uniform(-half, half, 2)  # the robot (its first try is always free)
-        rng.uniform(0.0, 2 * math.pi)
-        first = rng.uniform(-(spec.extent - spec.goal_keepout), spec.extent - spec.goal_keepout, 2)
-        if math.hypot(*(first - agent[:2])) >= AGENT_KEEPOUT + spec.goal_keepout:
-            replayed += 1
-            moved = math.hypot(*(goal - first))
-            redrawn += moved > 0.0
-            near_first += 0.0 < moved < 2 * spec.goal_keepout
-    assert replayed > 150 and redrawn == replayed and near_first > 0
+        once, twice = np.empty((keepouts.size, 2)), np.empty((keepouts.size, 2))
+        assert _upstream_centres(seed, spec.extent, keepouts, -1, 100, 10_000, once)
+        assert _upstream_centres(seed, spec.extent, keepouts, 1, 100, 10_000, twice)
+        np.testing.assert_array_equal(np.delete(once, 1, 0), np.delete(twice, 1, 0))
+        assert not np.array_equal(once[1], twice[1])
+        others = np.delete(twice, 1, 0)
+        gaps = np.hypot(*(others - twice[1]).T)
+        assert (gaps >= spec.goal_keepout + np.delete(keepouts, 1)).all()
+        near_first += np.hypot(*(twice[1] - once[1])) < 2 * spec.goal_keepout
+    assert near_first > 0
+
+
+def test_a_layout_that_cannot_be_placed_says_so():
+    spec = task_spec('navigation', 2)
+    with pytest.raises(LayoutError, match='attempts'):
+        sample_layout(spec, np.random.default_rng(0), tries=1, layouts=2)
 
 
 def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
     # Table 5's column (94.9 / 88.6 / 86.9% in the paper; upstream's own simulator, measured
     # with the same policy over 30 episodes: 100 / 97.6 / 88.0%), here over 50 episodes at
-    # level 2 (84.1%; its first 20 alone give 78.7%) and 10 at the easier levels.
+    # level 2 and 10 at the easier levels.
     from reff_policy.evaluate import random_policy_visibility
 
     shares = [np.mean(random_policy_visibility('fading', level, 'render', episodes,
                                                first_seed=0))
               for level, episodes in ((0, 10), (1, 10), (2, 50))]
-    assert [round(100 * share, 1) for share in shares] == [100.0, 97.8, 84.1]
+    assert [round(100 * share, 1) for share in shares] == [100.0, 100.0, 90.0]

@@ -32,6 +32,7 @@ it puts the goal beyond the LiDAR's 3 m at the start of 17% of level-2 fading la
 from dataclasses import dataclass
 import math
 
+import numba
 import numpy as np
 
 TASKS = ('navigation', 'building', 'fading')
@@ -184,13 +185,19 @@ LAYOUT_MODES = ('upstream', 'unshrunk')
 goal zone resampled last) or our earlier one (the whole extent, the goal drawn once)."""
 
 
-def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000,
+UPSTREAM_TRIES = 100
+"""Upstream's draws per object before its layout starts over."""
+
+
+def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int | None = None,
                   layouts: int = 10_000, mode: str = 'upstream'
                   ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     """Draw a layout with keepout rejection, starting over when the first objects block the rest.
 
-    ``tries`` draws per object, then the layout starts over, up to ``layouts`` times
-    (upstream's 10,000; its level-2 Button layouts in the shrunk extents need restarts).
+    ``tries`` draws per object (upstream's 100 by default; 1000 for 'unshrunk', as before),
+    then the layout starts over, up to ``layouts`` times (upstream's 10,000: its level-1 and
+    level-2 Button layouts in the shrunk extents often need restarts, so 'upstream' mode
+    draws the centres in compiled code, from a stream seeded by ``rng``).
 
     :returns: (agent x, y, yaw), per ObjectSpec an array (count, 3) of x, y, yaw,
         and for 'zone' goals the goal's (x, y) (for 'button' goals, the goal is
@@ -198,33 +205,118 @@ def sample_layout(spec: TaskSpec, rng: np.random.Generator, tries: int = 1000,
     """
     if mode not in LAYOUT_MODES:
         raise ValueError(f'unknown layout mode {mode!r}; choose one of {LAYOUT_MODES}')
+    upstream = mode == 'upstream'
+    if tries is None:
+        tries = UPSTREAM_TRIES if upstream else 1000
+    if upstream:
+        return _sample_upstream(spec, rng, tries, layouts)
     for _ in range(layouts):
         try:
-            return _sample_once(spec, rng, tries, mode == 'upstream')
+            return _sample_unshrunk(spec, rng, tries)
         except LayoutError:
             continue
     raise LayoutError(f'could not lay out {spec.name} in {layouts} attempts')
 
 
-def _sample_once(spec: TaskSpec, rng: np.random.Generator, tries: int, upstream: bool
-                 ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+def _objects_in_order(spec: TaskSpec) -> list[tuple[int, float]]:
+    """Return (spec index, keepout) of every object in placement order."""
+    order = []
+    for index, objects in enumerate(spec.objects):
+        for k in range(objects.count):
+            keepout = objects.keepout
+            if spec.goal_kind == 'button' and index == 0 and k == 0:
+                keepout = max(keepout, spec.goal_keepout)
+            order.append((index, keepout))
+    return order
+
+
+@numba.njit(cache=True)
+def _upstream_centres(seed, extent, keepouts, goal_index, tries, layouts, out):  # noqa: ANN001
+    """Place centres in order as upstream does; return the attempts used, or 0 on failure.
+
+    Object i is drawn uniformly in [-(extent - keepouts[i]), extent - keepouts[i]]^2 up to
+    ``tries`` times until it keeps away from every earlier one; if none is free the layout
+    starts over, up to ``layouts`` times. With ``goal_index`` >= 0 that object is then drawn
+    again (up to 10,000 times) against all the others, as upstream's reset redraws its goal.
+    """
+    np.random.seed(seed)
+    count = keepouts.shape[0]
+    for attempt in range(layouts):
+        placed = 0
+        for i in range(count):
+            half = extent - keepouts[i]
+            for _ in range(tries):
+                x = np.random.uniform(-half, half)
+                y = np.random.uniform(-half, half)
+                free = True
+                for j in range(placed):
+                    if math.hypot(x - out[j, 0], y - out[j, 1]) < keepouts[i] + keepouts[j]:
+                        free = False
+                        break
+                if free:
+                    out[placed, 0], out[placed, 1] = x, y
+                    placed += 1
+                    break
+            if placed == i:
+                break
+        if placed < count:
+            continue
+        if goal_index < 0:
+            return attempt + 1
+        half = extent - keepouts[goal_index]
+        for _ in range(10_000):
+            x = np.random.uniform(-half, half)
+            y = np.random.uniform(-half, half)
+            free = True
+            for j in range(count):
+                if j != goal_index and (math.hypot(x - out[j, 0], y - out[j, 1])
+                                        < keepouts[goal_index] + keepouts[j]):
+                    free = False
+                    break
+            if free:
+                out[goal_index, 0], out[goal_index, 1] = x, y
+                return attempt + 1
+    return 0
+
+
+def _sample_upstream(spec: TaskSpec, rng: np.random.Generator, tries: int, layouts: int
+                     ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    order = _objects_in_order(spec)
+    zone = spec.goal_kind == 'zone'
+    keepouts = np.array([AGENT_KEEPOUT] + ([spec.goal_keepout] if zone else [])
+                        + [k for _, k in order])
+    centres = np.empty((keepouts.size, 2))
+    # The compiled draws take their own stream, seeded from the env's generator.
+    seed = int(rng.integers(2**31 - 1))
+    if not _upstream_centres(seed, spec.extent, keepouts, 1 if zone else -1, tries, layouts,
+                             centres):
+        raise LayoutError(f'could not lay out {spec.name} in {layouts} attempts')
+    yaws = rng.uniform(0.0, 2 * math.pi, keepouts.size)
+    agent = np.array([centres[0, 0], centres[0, 1], yaws[0]])
+    first = 2 if zone else 1
+    rows: list[list[tuple[float, float, float]]] = [[] for _ in spec.objects]
+    for k, (index, _) in enumerate(order):
+        rows[index].append((centres[first + k, 0], centres[first + k, 1], yaws[first + k]))
+    layout = [np.array(r, dtype=np.float64).reshape(-1, 3) for r in rows]
+    goal = centres[1].copy() if zone else layout[0][0, :2].copy()
+    return agent, layout, goal
+
+
+def _sample_unshrunk(spec: TaskSpec, rng: np.random.Generator, tries: int
+                     ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
     placed: list[tuple[float, float, float]] = []
 
-    def place(keepout: float, attempts: int = tries) -> tuple[float, float]:
-        half = spec.extent - keepout if upstream else spec.extent
-        for _ in range(attempts):
-            x, y = rng.uniform(-half, half, 2)
+    def place(keepout: float) -> tuple[float, float]:
+        for _ in range(tries):
+            x, y = rng.uniform(-spec.extent, spec.extent, 2)
             if all(math.hypot(x - px, y - py) >= keepout + pk for px, py, pk in placed):
                 placed.append((x, y, keepout))
                 return x, y
-        raise LayoutError(f'could not place an object in {spec.name} after {attempts} tries')
+        raise LayoutError(f'could not place an object in {spec.name} after {tries} tries')
 
     agent_x, agent_y = place(AGENT_KEEPOUT)
     agent = np.array([agent_x, agent_y, rng.uniform(0.0, 2 * math.pi)])
-    goal = None
-    if spec.goal_kind == 'zone':
-        goal = np.array(place(spec.goal_keepout))
-        first_goal = len(placed) - 1
+    goal = np.array(place(spec.goal_keepout)) if spec.goal_kind == 'zone' else None
     layout = []
     for index, objects in enumerate(spec.objects):
         rows = []
@@ -237,8 +329,4 @@ def _sample_once(spec: TaskSpec, rng: np.random.Generator, tries: int, upstream:
         layout.append(np.array(rows, dtype=np.float64).reshape(-1, 3))
     if goal is None:
         goal = layout[0][0, :2].copy()
-    elif upstream:
-        # Upstream's reset draws the goal again, away from everything but its first spot.
-        del placed[first_goal]
-        goal = np.array(place(spec.goal_keepout, attempts=10_000))
     return agent, layout, goal
