@@ -1,12 +1,15 @@
 """
 Typed training configuration (style rule 10), with the paper's settings as defaults.
 
-How we read Table 2. "Num Episodes between Policy Update = 2" with 1000-step
-episodes and 20 parallel agents gives a rollout of ``rollout_steps = 2000`` steps
-per environment (40,000 transitions) per update; "Batch Size 2048" is then the
-minibatch size of each gradient step (about 20 minibatches per epoch, 4 epochs).
-The other reading (2048 transitions per update) is ``--rollout-steps 103
---minibatch-size 512``; both stay configurable.
+How we read Table 2. "Batch Size 2048" and "Num Episodes between Policy Update = 2"
+(two episodes of at most 1000 steps, about 2000 transitions) agree on about 2048
+transitions per update: ``rollout_steps = 103`` steps in each of the 20 environments
+(2060 transitions), in minibatches of 512, 4 epochs, about 970 updates in 2M steps. The
+paper's evidence asks for that many updates: Figure 5 puts value-loss plateaus at
+iterations 576 to 1636, and A.13 tracks a clear fall of the action std. Our earlier
+reading (``--rollout-steps 2000 --minibatch-size 2048``: 2 episodes per environment,
+40,000 transitions, 50 updates in 2M steps) stays an option; results/README.md compares
+the two.
 """
 
 import argparse
@@ -42,10 +45,11 @@ class TrainConfig:
     """Environment steps over all environments."""
     num_envs: int = 20
     """Parallel environments (Table 2)."""
-    rollout_steps: int = 2000
-    """Steps per environment between updates (2 episodes of 1000; see the module doc)."""
-    minibatch_size: int = 2048
-    """Transitions per gradient step (Table 2's batch size)."""
+    rollout_steps: int = 103
+    """Steps per environment between updates (x 20 environments: about Table 2's 2048;
+    see the module doc; 2000 is our earlier reading)."""
+    minibatch_size: int = 512
+    """Transitions per gradient step (4 per epoch; 2048 with the earlier reading)."""
     epochs: int = 4
     """Passes over each rollout."""
     learning_rate: float = 1e-4
@@ -94,7 +98,7 @@ class TrainConfig:
     """torch threads (1 is fastest on small machines; more oversubscribes)."""
     output: str = 'runs'
     """Folder for the run's CSV metrics and checkpoints."""
-    checkpoint_every: int = 5
+    checkpoint_every: int = 50
     """Write a checkpoint every this many updates (and at the end)."""
     gym_env: str = ''
     """Any Gymnasium id with a Box action space instead of the task (the PPO peer check

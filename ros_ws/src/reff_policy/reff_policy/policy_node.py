@@ -163,8 +163,9 @@ class PolicyNode(Node):
         output = Path(declare('output', 'runs/online/policy.pt', 'checkpoint to write'))
         total_steps = declare('total_steps', 100_000, 'transitions to learn from',
                               **positive(10**9))
-        rollout = declare('rollout_steps', defaults.rollout_steps,
-                          'transitions per update', **positive(10**7))
+        # One environment: about Table 2's 2048 transitions per update, as the trainer's
+        # 20 x 103.
+        rollout = declare('rollout_steps', 2048, 'transitions per update', **positive(10**7))
         minibatch = declare('minibatch_size', defaults.minibatch_size, 'minibatch size',
                             **positive(10**7))
         epochs = declare('epochs', defaults.epochs, 'epochs per update', **positive(100))

@@ -84,7 +84,7 @@ def _training_parameters(args: argparse.Namespace) -> dict[str, str]:
         return {}
     return {'mode': 'train', 'output': str(args.output), 'total_steps': str(args.total_steps),
             'rollout_steps': str(args.rollout_steps),
-            'minibatch_size': str(min(args.rollout_steps, 2048)),
+            'minibatch_size': str(min(args.rollout_steps, 512)),
             'use_r_int': 'false' if args.no_r_int else 'true', 'seed': str(args.seed + 1)}
 
 
@@ -112,8 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help='train the policy over the topics (needs --lockstep); the '
                                'stack stops when training is done')
     training.add_argument('--total-steps', type=int, default=100_000)
-    training.add_argument('--rollout-steps', type=int, default=2000,
-                          help='transitions per PPO update')
+    training.add_argument('--rollout-steps', type=int, default=2048,
+                          help="transitions per PPO update (about Table 2's 2048)")
     training.add_argument('--output', type=Path, default=Path('runs/online/policy.pt'),
                           help='checkpoint the training writes')
     training.add_argument('--no-r-int', action='store_true',
