@@ -14,7 +14,8 @@ from torch.distributions import Normal
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.baselines import make_baseline
-from reff_policy.baselines.aim import aim_critic_loss, AIMBonus, lipschitz_penalty
+from reff_policy.baselines.aim import (
+    aim_critic_loss, AIMBonus, lipschitz_penalty, normalised_potential)
 from reff_policy.baselines.baseline_config import (
     AIMConfig, GCPOConfig, MEGAConfig, NGUConfig, SurpriseConfig)
 from reff_policy.baselines.gcpo import behaviour_cloning
@@ -217,9 +218,20 @@ def test_ngu_rewards_a_new_state_above_a_revisited_one_and_carries_the_episode()
 # ------------------------------------------------------------------ AIM
 def test_lipschitz_penalty_and_critic_loss_by_hand():
     now, following = torch.tensor([0.0, 0.0, 0.0]), torch.tensor([0.5, 2.0, -3.0])
-    assert lipschitz_penalty(now, following).item() == pytest.approx((0 + 1 + 4) / 3)
-    loss = aim_critic_loss(torch.tensor([1.0, 3.0]), torch.tensor([5.0]), now, following, 2.0)
+    assert lipschitz_penalty(now, following, 1.0).item() == pytest.approx((0 + 1 + 4) / 3)
+    # The authors' bound of 0.1 per transition.
+    assert lipschitz_penalty(now, following).item() == pytest.approx(
+        (0.4 ** 2 + 1.9 ** 2 + 2.9 ** 2) / 3)
+    loss = aim_critic_loss(torch.tensor([1.0, 3.0]), torch.tensor([5.0]), now, following, 2.0,
+                           1.0)
     assert loss.item() == pytest.approx(2.0 - 5.0 + 2.0 * 5 / 3)
+
+
+def test_the_reward_is_the_authors_normalised_potential():
+    f_next = torch.tensor([0.0, 1.0, 2.0])
+    # top = max f + 0.1 = 2.1, spread = std f + 0.1 = 1.1: (f - 2.1) / 2.2.
+    np.testing.assert_allclose(normalised_potential(f_next, 2.1, 1.1),
+                               [-2.1 / 2.2, -1.1 / 2.2, -0.1 / 2.2], rtol=1e-6)
 
 
 def test_aim_learns_a_potential_that_rises_toward_the_goal():
@@ -231,15 +243,19 @@ def test_aim_learns_a_potential_that_rises_toward_the_goal():
     goals = np.broadcast_to(np.array([1.0, 0.0]), positions.shape).copy()
     batch = transitions(np.zeros((1024, 1, 1)), np.zeros((1024, 1, 2)), np.zeros((1024, 1, 1)),
                         positions=positions, next_positions=next_positions, goals=goals)
-    bonus = AIMBonus(AIMConfig(updates=300, learning_rate=3e-3, minibatch_size=256), seed=0)
+    bonus = AIMBonus(AIMConfig(steps_per_1000=300.0, learning_rate=3e-3), seed=0)
     for _ in range(3):
         bonus.update(batch)
-    toward = bonus.compute(batch)
-    away = bonus.compute(transitions(
-        np.zeros((1024, 1, 1)), np.zeros((1024, 1, 2)), np.zeros((1024, 1, 1)),
-        positions=next_positions, next_positions=positions, goals=goals))
-    assert toward.mean() > 0.0 > away.mean()
-    np.testing.assert_allclose(toward, -away, atol=1e-6)
+    reward = bonus.compute(batch).ravel()
+    # Never positive, and higher nearer the goal.
+    assert reward.max() <= 0.0
+    near, far = reward[x.ravel() > 0.5], reward[x.ravel() < -0.5]
+    assert near.mean() > far.mean()
+    # The goal itself scores about the top of the potential: near 0, never above.
+    with torch.no_grad():
+        f_goal = bonus.critic(torch.tensor([[1.0, 0.0]]), torch.tensor([[1.0, 0.0]]))
+    at_goal = normalised_potential(f_goal, bonus.top, bonus.spread).item()
+    assert -0.5 < at_goal <= 0.0 and at_goal >= reward.max() - 1e-6
 
 
 # ------------------------------------------------------------------ MEGA

@@ -90,22 +90,24 @@ class AIMConfig:
     """AIM (Durugkar et al. 2021): a Wasserstein-1 potential over (position, goal)."""
 
     weight: float = 1.0
-    """Weight of r_int = f(s', g) - f(s, g) in the training reward (ours)."""
+    """Weight of r_int, the normalised potential (<= 0), in the training reward (ours; the
+    authors add it with weight 1)."""
     hidden: int = 64
-    """Width of the potential network's two hidden layers (ours)."""
+    """Width of the critic's one ReLU hidden layer (the authors')."""
     learning_rate: float = 1e-3
-    """The critic's Adam step (ours: large enough for the potential to form within the
-    50 iterations of a 2M-step run)."""
+    """The critic's Adam step (the authors')."""
     penalty: float = 10.0
-    """lambda of the Lipschitz penalty (AIM's)."""
-    updates: int = 50
-    """Critic steps per training iteration (ours)."""
-    minibatch_size: int = 1024
-    """Samples per critic step (ours)."""
+    """lambda of the transition penalty (the authors')."""
+    bound: float = 0.1
+    """Most f may change over one transition before the penalty applies (the authors')."""
+    steps_per_1000: float = 10.0
+    """Critic steps per 1000 transitions of each rollout (the authors' 10 every 1000 steps)."""
+    minibatch_size: int = 256
+    """Samples per critic step (the authors')."""
 
     def __post_init__(self) -> None:
-        _check_positive(self, 'weight', 'hidden', 'learning_rate', 'penalty', 'updates',
-                        'minibatch_size')
+        _check_positive(self, 'weight', 'hidden', 'learning_rate', 'penalty', 'bound',
+                        'steps_per_1000', 'minibatch_size')
 
 
 @dataclass(frozen=True)
