@@ -390,7 +390,9 @@ def test_baseline_options_on_the_command_line():
 @pytest.mark.parametrize('method', BASELINES)
 def test_each_baseline_trains_through_the_real_trainer(method, tmp_path):
     # Three updates: SRL-Diff (z = 1) has its first fitted model one iteration old at the third.
-    config = TrainConfig(task='navigation', level=1, method=method, seed=3, total_steps=384,
+    # GCPO's 3 demonstrations (at most 3000 steps) count in its budget, so it gets 3000 more.
+    budget = 384 + (3000 if method == 'gcpo' else 0)
+    config = TrainConfig(task='navigation', level=1, method=method, seed=3, total_steps=budget,
                          num_envs=2, rollout_steps=64, minibatch_size=64, epochs=1,
                          output=str(tmp_path), tensorboard=False, max_episode_steps=40,
                          srl=SurpriseConfig(z=1, fit_batch=256),
@@ -398,10 +400,11 @@ def test_each_baseline_trains_through_the_real_trainer(method, tmp_path):
                          gcpo=GCPOConfig(demo_episodes=3, bc_epochs=2))
     trainer = Trainer(config, quiet=True)
     metrics = trainer.run()
-    assert metrics['global_step'] == 384
     with open(tmp_path / config.run_name / 'metrics.csv') as stream:
         rows = list(csv.DictReader(stream))
-    assert len(rows) == 3
+    assert metrics['global_step'] >= budget and len(rows) >= 3
+    if method != 'gcpo':
+        assert metrics['global_step'] == budget and len(rows) == 3
     for row in rows:
         for key in ('policy_loss', 'value_loss', 'intrinsic_per_step', 'bonus_seconds'):
             assert math.isfinite(float(row[key])), (key, row)
@@ -410,4 +413,7 @@ def test_each_baseline_trains_through_the_real_trainer(method, tmp_path):
     if method in ('mega', 'gcpo'):
         assert trainer.baseline.goals.chosen > 0
     if method == 'gcpo':
-        assert trainer.pretraining['demonstration_steps'] > 0
+        # Its demonstrations' steps count in its budget: fewer PPO updates fit in it.
+        demonstrations = int(trainer.pretraining['demonstration_steps'])
+        assert demonstrations > 0
+        assert int(rows[0]['global_step']) == demonstrations + 128

@@ -167,6 +167,8 @@ class Trainer:
             started = time.perf_counter()
             self.pretraining = baseline.pretrain(self.model)
             self.pretraining['seconds'] = time.perf_counter() - started
+            # The demonstrations are environment steps too: they count in the budget.
+            self.global_step += int(self.pretraining.get('demonstration_steps', 0))
             if not self.quiet:
                 print(f'[{config.run_name}] pretraining: {self.pretraining}', flush=True)
         # What only a baseline reads: the true next observations and r_ext of the rollout.
