@@ -1,6 +1,8 @@
 """PPO: analytic checks of its maths, checkpoints, and a short run that repeats exactly."""
 
 import csv
+import gzip
+import hashlib
 import json
 import math
 import os
@@ -272,15 +274,19 @@ def test_a_run_evaluation_is_cached_by_the_checkpoints_digest(tmp_path, monkeypa
                         lambda path, episodes: calls.append(path.read_bytes()) or {
                             'success': [len(calls)]})
     assert benchmark.evaluation_of(folder, 3) == {'success': [1]}
+    with gzip.open(folder / 'evaluation_3.json.gz', 'rt') as stream:
+        assert json.load(stream)['checkpoint_sha256'] == hashlib.sha256(
+            b'weights one').hexdigest()
     # A clone's file times say nothing: an older-looking cache of the same weights holds.
-    os.utime(folder / 'evaluation_3.json', (0, 0))
+    os.utime(folder / 'evaluation_3.json.gz', (0, 0))
     assert benchmark.evaluation_of(folder, 3) == {'success': [1]} and len(calls) == 1
     # Other weights (a retrained run), however old they look, are evaluated afresh.
     (folder / 'final.pt').write_bytes(b'weights two')
     os.utime(folder / 'final.pt', (0, 0))
     assert benchmark.evaluation_of(folder, 3) == {'success': [2]}
     assert calls == [b'weights one', b'weights two']
-    # A cache from before the digest counts while it is newer than the checkpoint.
+    # A plain cache from before the digest counts while it is newer than the checkpoint.
+    (folder / 'evaluation_3.json.gz').unlink()
     (folder / 'evaluation_3.json').write_text('{"success": [7]}')
     assert benchmark.evaluation_of(folder, 3) == {'success': [7]} and len(calls) == 2
 

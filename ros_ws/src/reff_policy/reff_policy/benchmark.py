@@ -12,6 +12,7 @@ success bars and timestep box plots.
 
 import argparse
 import csv
+import gzip
 import hashlib
 import json
 from pathlib import Path
@@ -68,23 +69,32 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
 def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
     """Return ``reff_evaluate``'s records of the run's final.pt, cached beside it.
 
-    The cache (``evaluation_<episodes>.json``) names the SHA-256 of the checkpoint it
-    evaluated, so it holds across clones (where file times are checkout times) and a
-    retrained run is evaluated afresh. A cache from before the digest (the bare records)
-    counts while it is newer than the checkpoint.
+    The cache (``evaluation_<episodes>.json.gz``, gzip: the per-step values make it large)
+    names the SHA-256 of the checkpoint it evaluated, so it holds across clones (where file
+    times are checkout times) and a retrained run is evaluated afresh. A plain
+    ``evaluation_<episodes>.json`` is read too: with the digest, or from before it (the bare
+    records) while it is newer than the checkpoint.
     """
     checkpoint = folder / 'final.pt'
-    cache = folder / f'evaluation_{episodes}.json'
+    cache = folder / f'evaluation_{episodes}.json.gz'
+    plain = folder / f'evaluation_{episodes}.json'
     digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
-    if cache.is_file():
-        stored = json.loads(cache.read_text())
+    for path in (cache, plain):
+        if not path.is_file():
+            continue
+        opener = gzip.open if path.suffix == '.gz' else open
+        with opener(path, 'rt') as stream:
+            stored = json.load(stream)
         if stored.get('checkpoint_sha256') == digest:
             return stored['records']
-        if 'records' not in stored and cache.stat().st_mtime >= checkpoint.stat().st_mtime:
+        if ('records' not in stored and path == plain
+                and path.stat().st_mtime >= checkpoint.stat().st_mtime):
             return stored
     records = evaluate_checkpoint(checkpoint, episodes)
-    cache.write_text(json.dumps({'checkpoint_sha256': digest, 'episodes': episodes,
-                                 'records': records}))
+    # mtime=0: the same records give the same bytes.
+    with gzip.GzipFile(cache, 'wb', mtime=0) as stream:
+        stream.write(json.dumps({'checkpoint_sha256': digest, 'episodes': episodes,
+                                 'records': records}).encode())
     return records
 
 
