@@ -1,4 +1,4 @@
-"""The reward core must import without rclpy (style rule 1)."""
+"""The reward core must import without rclpy."""
 
 import subprocess
 import sys

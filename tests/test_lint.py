@@ -1,4 +1,4 @@
-"""Style gate (style rule 15): flake8 with the ament_flake8 configuration over the repo."""
+"""Style gate: flake8 with the ament_flake8 configuration over the repo."""
 
 import subprocess
 import sys

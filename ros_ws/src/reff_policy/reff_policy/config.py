@@ -1,5 +1,5 @@
 """
-Typed training configuration (style rule 10), with the paper's settings as defaults.
+Typed training configuration, with the paper's settings as defaults.
 
 How we read Table 2. "Batch Size 2048" and "Num Episodes between Policy Update = 2"
 (two episodes of at most 1000 steps, about 2000 transitions) agree on about 2048

@@ -1,5 +1,5 @@
 """
-PPO's maths as small pure functions (style rule 11), each with analytic tests.
+PPO's maths as small pure functions, each with analytic tests.
 
 Time limits: an episode cut by the time limit did not end in the MDP, so its last
 reward is bootstrapped with the value of the true final observation

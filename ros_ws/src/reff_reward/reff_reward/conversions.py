@@ -1,5 +1,5 @@
 """
-Every conversion between ROS messages and NumPy in the stack (style rule 1).
+Every conversion between ROS messages and NumPy in the stack.
 
 Nodes call these and nothing else to turn messages into arrays and back, so the
 conversions are unit-tested in one place (including dtypes). Importing this

@@ -1,4 +1,4 @@
-"""QoS profiles of the stack's streams, chosen per stream (style rule 4)."""
+"""QoS profiles of the stack's streams, chosen per stream."""
 
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)

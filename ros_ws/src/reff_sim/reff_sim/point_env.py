@@ -1,7 +1,7 @@
 """
 PointTaskEnv: the Point robot in one of the nine tasks, as a strict ``gymnasium.Env``.
 
-Composition (style rule 9): a :class:`PyBulletWorld` owns the physics, a
+Composition: a :class:`PyBulletWorld` owns the physics, a
 :class:`PointRobot` drives and senses, a :class:`TaskSpec` says what is where, and
 this class ties them into steps, rewards and costs. The world is built once;
 ``reset`` only moves bodies.

@@ -1,5 +1,5 @@
 """
-PyBullet behind one wrapper that owns its client (style rule 7).
+PyBullet behind one wrapper that owns its client.
 
 Every body of the simulator is created, moved, queried and ray-cast through a
 :class:`PyBulletWorld`; nothing else imports ``pybullet``. The world is planar:

@@ -3,7 +3,7 @@ The nine Point-robot tasks (navigation, building, fading at levels 0-2) and thei
 
 Each task is a :class:`TaskSpec`: its LiDAR categories in observation order, its
 objects (:class:`ObjectSpec`), the placement extent and what success means. The
-numbers follow Safety-Gymnasium (../shared/notes/safety_gymnasium.md, section 3):
+numbers follow Safety-Gymnasium (docs/simulator.md says where they depart):
 
 * navigation = upstream Button: 4 buttons, one of them the goal (success = touching
   it); level 1 adds 4 hazards and 4 gremlins, level 2 8 hazards and 6 gremlins;

@@ -1,5 +1,5 @@
 """
-Typed settings of the six baselines (style rule 10), one frozen dataclass each.
+Typed settings of the six baselines, one frozen dataclass each.
 
 Values are the source papers' where they give one for a setting that carries
 over; the rest are ours, marked "ours", chosen for this simulator's scale
