@@ -1,0 +1,33 @@
+"""Every committed run is whole: its policy, its finished log and the evaluation of that policy."""
+
+import csv
+import gzip
+import hashlib
+import json
+
+import pytest
+
+from conftest import REPO
+from reff_policy.checkpoint import load_checkpoint
+
+RUNS = sorted(p.parent for p in (REPO / 'results').glob('**/runs/*/final.pt'))
+
+
+def test_the_results_hold_committed_runs():
+    assert len(RUNS) >= 4
+
+
+@pytest.mark.parametrize('folder', RUNS, ids=lambda p: str(p.relative_to(REPO / 'results')))
+def test_a_committed_run_is_its_policy_its_log_and_that_policys_evaluation(folder):
+    _, layout, extra = load_checkpoint(folder / 'final.pt')  # weights only, no pickled code
+    config = json.loads(extra['config'])
+    assert 'optimizer' not in extra  # the final policy, not a resume checkpoint
+    assert folder.name == f'{config["task"]}{config["level"]}__{config["method"]}__{config["seed"]}'
+    with open(folder / 'metrics.csv') as stream:
+        rows = list(csv.DictReader(stream))
+    assert int(rows[-1]['global_step']) == extra['global_step'] >= config['total_steps']
+    digest = hashlib.sha256((folder / 'final.pt').read_bytes()).hexdigest()
+    with gzip.open(folder / 'evaluation_200.json.gz', 'rt') as stream:
+        evaluation = json.load(stream)
+    assert evaluation['checkpoint_sha256'] == digest and evaluation['episodes'] == 200
+    assert len(evaluation['records']['success']) == 200
