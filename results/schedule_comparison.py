@@ -22,18 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reff_policy.evaluate import loss_plateau, NOT_REACHED
-
-
-def plateau(losses: np.ndarray) -> int | str:
-    """Return the update after which ``losses`` stay within 10% of their final level."""
-    final = float(np.median(losses[-max(1, losses.size // 10):]))
-    outside = np.flatnonzero(np.abs(losses - final) > 0.1 * abs(final))
-    if not outside.size:
-        return 1
-    if outside[-1] == losses.size - 1:
-        return NOT_REACHED
-    return int(outside[-1] + 2)
+from reff_policy.evaluate import loss_plateau, plateau_update
 
 
 def running_median(values: np.ndarray, window: int) -> np.ndarray:
@@ -54,7 +43,7 @@ def run_figures(metrics: Path) -> dict:
     window = max(1, updates // 50)
     return {'updates': updates, 'steps': steps, 'transitions_per_update': steps / updates,
             'action_std': marks, 'plateau_raw': loss_plateau(metrics),
-            'plateau_smoothed': plateau(running_median(losses, window)),
+            'plateau_smoothed': plateau_update(running_median(losses, window)),
             'smoothing_window': window}
 
 

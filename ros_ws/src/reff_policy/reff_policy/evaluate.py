@@ -189,6 +189,11 @@ def loss_plateau(metrics_csv: Path) -> int | str | None:
         return None
     with open(metrics_csv) as stream:
         losses = np.array([float(row['value_loss']) for row in csv.DictReader(stream)])
+    return plateau_update(losses)
+
+
+def plateau_update(losses: np.ndarray) -> int | str | None:
+    """Return :func:`loss_plateau`'s update for a curve of per-update losses."""
     if losses.size < 2:
         return None
     final = float(np.median(losses[-max(1, losses.size // 10):]))
