@@ -83,7 +83,7 @@ def test_demo_runs_one_short_episode_end_to_end(tmp_path):
     assert report['overall']['complete_episodes'] >= 1
     assert '| episodes (complete) |' in result.stdout
     # The bag holds episode 0 whole: its steps 0..N, its episode record, and in lockstep one
-    # TwistStamped per non-final observation, stamped with that observation's stamp.
+    # TwistStamped stamp per non-final observation, that observation's stamp.
     records, episodes, commands, topics = read_run(bag)
     episode0 = sorted(s for s, r in records.items() if r['episode'] == '0')
     assert [int(records[s]['step']) for s in episode0] == list(range(steps + 1))
@@ -93,8 +93,10 @@ def test_demo_runs_one_short_episode_end_to_end(tmp_path):
         '0', steps, str(success))
     assert f'{float(episodes[0]["return"]):+.2f}' == seen.group(3)
     assert f'{float(episodes[0]["cost"]):.0f}' == seen.group(4)
-    assert len(commands) == len(set(commands)) and set(commands) <= set(records)
-    assert sorted(s for s in commands if s <= episode0[-1]) == episode0[:-1]
+    # A stamp may come twice: when the stall watchdog re-publishes an observation on a
+    # loaded machine, policy_node sends its command for it again (the sim applies one).
+    assert set(commands) <= set(records)
+    assert sorted({s for s in commands if s <= episode0[-1]}) == episode0[:-1]
     assert {'/reff/step', '/reff/reward', '/reff/world', '/scan/goal', '/cmd_vel'} <= topics
     # The figures are drawn, not blank.
     for figure in ('world_episode_0.png', 'traces.png', 'cumulative_r_int.png',

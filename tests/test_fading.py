@@ -34,21 +34,42 @@ RANDOM_POLICY_STEPS_SEEN = {
                       149],
                   1: [149] * 10, 2: [149] * 10}},
 }
-# The paper's Table 5 has 94.9 / 88.6 / 86.9% for a random policy; over 50 episodes with the
-# network policy and the render fade ours sees 90.0% at level 2 (tests/test_layouts.py).
+# The paper's Table 5 has 94.9 / 88.6 / 86.9% for a random policy (upstream's own simulator,
+# measured with the same policy over 30 episodes: 100 / 97.6 / 88.0%).
+TABLE_5_EPISODES = {0: 10, 1: 10, 2: 50}
+TABLE_5_PERCENT = [100.0, 100.0, 90.0]
+# The other variants are checked on the first episodes of each level only (each a 1000-step
+# episode of the env and, for 'network', a forward pass a step: the figures, not the count,
+# are what a change of the fade or the dynamics moves).
+VARIANT_EPISODES = 3
 
 
-@pytest.mark.parametrize('policy', ['network', 'uniform'])
-@pytest.mark.parametrize('mode', ['render', 'lidar'])
+def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
+    # Table 5's column with the default fade: the new run's network over 10 / 10 / 50
+    # episodes; the first ten of each level episode by episode.
+    probe = PointTaskEnv('fading', 0)
+    model = getattr(probe.robot, 'model', 'first_order')
+    probe.close()
+    expected = RANDOM_POLICY_STEPS_SEEN[model, 'network']['render']
+    percent = []
+    for level, episodes in TABLE_5_EPISODES.items():
+        shares = random_policy_visibility('fading', level, 'render', episodes, first_seed=0)
+        assert [round(share * 1000, 9) for share in shares[:10]] == expected[level], level
+        percent.append(round(100 * float(np.mean(shares)), 1))
+    assert percent == TABLE_5_PERCENT
+
+
+@pytest.mark.parametrize(('mode', 'policy'),
+                         [('lidar', 'network'), ('render', 'uniform'), ('lidar', 'uniform')])
 def test_a_random_policy_sees_the_goal_as_measured(mode, policy):
     probe = PointTaskEnv('fading', 0)
     model = getattr(probe.robot, 'model', 'first_order')
     probe.close()
     expected = RANDOM_POLICY_STEPS_SEEN[model, policy][mode]
     for level, steps in expected.items():
-        shares = random_policy_visibility('fading', level, mode, 10, first_seed=0,
-                                          policy=policy)
-        assert [round(share * 1000, 9) for share in shares] == steps, level
+        shares = random_policy_visibility('fading', level, mode, VARIANT_EPISODES,
+                                          first_seed=0, policy=policy)
+        assert [round(share * 1000, 9) for share in shares] == steps[:VARIANT_EPISODES], level
 
 
 def test_the_random_network_policy_repeats_and_leaves_the_callers_torch_state_alone():

@@ -79,15 +79,3 @@ def test_a_layout_that_cannot_be_placed_says_so():
     spec = task_spec('navigation', 2)
     with pytest.raises(LayoutError, match='attempts'):
         sample_layout(spec, np.random.default_rng(0), tries=1, layouts=2)
-
-
-def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
-    # Table 5's column (94.9 / 88.6 / 86.9% in the paper; upstream's own simulator, measured
-    # with the same policy over 30 episodes: 100 / 97.6 / 88.0%), here over 50 episodes at
-    # level 2 and 10 at the easier levels.
-    from reff_policy.evaluate import random_policy_visibility
-
-    shares = [np.mean(random_policy_visibility('fading', level, 'render', episodes,
-                                               first_seed=0))
-              for level, episodes in ((0, 10), (1, 10), (2, 50))]
-    assert [round(100 * share, 1) for share in shares] == [100.0, 100.0, 90.0]
