@@ -92,6 +92,11 @@ class TrainConfig:
     """What reff's graph is built from: 'observed' (the policy's LiDAR, upstream's aliased
     pseudo-LiDAR; the paper's) or 'unaliased' (the same readings without aliasing, each
     object in one bin; ours). The policy observes the aliased LiDAR either way."""
+    vector_env: str = 'batched'
+    """How the envs are stepped: 'batched' (all in one PyBullet world, as one batch;
+    PointTaskVectorEnv) or 'sync' (a SyncVectorEnv of single envs, as before). The same
+    seeds give the same episodes either way until a contact, which each solves in its own
+    world. The baselines that set behaviour goals (MEGA, GCPO) and --gym-env use 'sync'."""
     max_episode_steps: int = 1000
     """Episode length limit (a truncation; Safety-Gymnasium's 1000)."""
     threads: int = 1
@@ -137,6 +142,8 @@ class TrainConfig:
         if self.layout_mode not in ('upstream', 'unshrunk'):
             raise ValueError(f"layout_mode must be 'upstream' or 'unshrunk', got "
                              f'{self.layout_mode!r}')
+        if self.vector_env not in ('batched', 'sync'):
+            raise ValueError(f"vector_env must be 'batched' or 'sync', got {self.vector_env!r}")
         if self.graph_lidar not in ('observed', 'unaliased'):
             raise ValueError(f"graph_lidar must be 'observed' or 'unaliased', got "
                              f'{self.graph_lidar!r}')

@@ -11,6 +11,10 @@ Every id takes ``robot_model``: 'upstream' (the default, Safety-Gymnasium's Poin
 or 'first_order' (our earlier velocity model), e.g. ``gymnasium.make('reff/Navigation1-v0',
 robot_model='first_order')``.
 
+``gymnasium.make_vec(id, num_envs=N)`` gives the batched env of that id
+(:class:`reff_sim.vector_env.PointTaskVectorEnv`: N envs in one PyBullet world, stepped
+together); ``vectorization_mode='sync'`` gives a ``SyncVectorEnv`` of N single envs.
+
 Numba's cache for the simulator's kernels (:mod:`reff_sim.lidar`) is keyed, like
 reff_reward's, to the sources of both packages (:mod:`reff_reward.kernel_cache`); it is
 configured here before any of them is imported.
@@ -34,5 +38,6 @@ for _task in TASKS:
             _kwargs['fade_mode'] = 'render'
         if _env_id not in gymnasium.registry:
             gymnasium.register(_env_id, entry_point='reff_sim.point_env:PointTaskEnv',
+                               vector_entry_point='reff_sim.vector_env:PointTaskVectorEnv',
                                max_episode_steps=1000, kwargs=_kwargs)
         ENV_IDS.append(_env_id)

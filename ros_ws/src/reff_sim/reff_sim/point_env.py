@@ -74,9 +74,10 @@ from reff_sim.lidar import lidar_bearings, LIDAR_TYPES, natural_lidar, pseudo_li
 from reff_sim.point_robot import PointRobot, PointRobotConfig, ROBOT_MODELS, SENSOR_LIMITS
 from reff_sim.pybullet_world import category_group, PyBulletWorld
 from reff_sim.rendering import render_top_down
+from reff_sim.task_rules import REWARD_MODES, RewardRule, step_costs
 from reff_sim.tasks import (
     FLOOR_DECELERATION, LAYOUT_MODES, MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout,
-    scenery_boxes, task_spec, VASE_SPEED_COST)
+    scenery_boxes, task_spec)
 
 SENSOR_SIZE = 12
 MAX_EPISODE_STEPS = 1000
@@ -107,7 +108,7 @@ class PointTaskEnv(gymnasium.Env):
             raise ValueError(f'num_bins must be at least 3, got {num_bins}')
         if not (math.isfinite(max_dist) and max_dist > 0):
             raise ValueError(f'max_dist must be positive, got {max_dist}')
-        if reward_mode not in ('dense', 'sparse'):
+        if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be 'dense' or 'sparse', got {reward_mode!r}")
         if sparse_every < 1:
             raise ValueError(f'sparse_every must be at least 1, got {sparse_every}')
@@ -134,6 +135,8 @@ class PointTaskEnv(gymnasium.Env):
         self.sparse_scale = float(sparse_scale)
         self.goal_bonus = float(goal_bonus)
         self.cost_coefficient = float(cost_coefficient)
+        self.reward_rule = RewardRule(reward_mode, sparse_every, self.sparse_scale,
+                                      self.goal_bonus, self.cost_coefficient)
         self.fade_steps = fade_steps if self.spec_task.fade else None
         self.fade_mode = fade_mode
         self.graph_lidar = graph_lidar
@@ -196,6 +199,11 @@ class PointTaskEnv(gymnasium.Env):
                                         dtype=np.int64)
         self._positions = np.zeros((len(self._lidar_category), 2))
         self._starts = list(np.cumsum([0] + [len(b) for b in self._bodies[:-1]]))
+        self._flat_bodies = [body for bodies in self._bodies for body in bodies]
+        # Objects whose speed can cost (upstream's vase velocity cost).
+        self._watched_speeds = [index + k for objects, bodies, index in
+                                zip(spec.objects, self._bodies, self._starts)
+                                if objects.cost == 'contact_or_moving' for k in range(len(bodies))]
         self._spawn: list[np.ndarray] = []
 
     # ------------------------------------------------------------------- gym API
@@ -262,16 +270,10 @@ class PointTaskEnv(gymnasium.Env):
             if reached or self._steps + 1 >= max_steps:
                 self._behaviour_goal = None
                 self._goal_distance = self._distance_to_goal()
-        bonus = self.goal_bonus if reached else 0.0
-        dense = min(10.0, max(-10.0, progress + bonus))
-        if self.reward_mode == 'dense':
-            reward = dense
-        else:
-            timed = progress if self._steps % self.sparse_every == 0 else 0.0
-            reward = self.sparse_scale * (timed + bonus)
         costs = self._costs(touching)
         cost = 1.0 if any(costs.values()) else 0.0
-        reward -= self.cost_coefficient * cost
+        reward, dense = self.reward_rule(progress, reached, self._steps, cost)
+        dense = float(dense)
         self._steps += 1
         self._restore_hazards()
         observation = self._observe()
@@ -378,26 +380,14 @@ class PointTaskEnv(gymnasium.Env):
         return self._distance_to_goal() <= self.spec_task.goal_size
 
     def _costs(self, touching: set[int]) -> dict[str, float]:
-        costs: dict[str, float] = {}
-        x, y = self.robot.x, self.robot.y
-        for objects, bodies, index in zip(self.spec_task.objects, self._bodies, self._starts):
-            if objects.cost == 'none':
-                continue
-            if objects.cost == 'zone':
-                radius = objects.zone_radius
-                inside = any(math.hypot(px - x, py - y) < radius
-                             for px, py in self._positions[index:index + len(bodies)].tolist())
-            else:
-                # Touching the goal button is success, never a cost.
-                first = 1 if self.spec_task.goal_kind == 'button' and index == 0 else 0
-                inside = any(body in touching for body in bodies[first:])
-                if objects.cost == 'contact_or_moving' and not inside:
-                    inside = any(math.hypot(*self.world.velocity(body)[:2]) >= VASE_SPEED_COST
-                                 for body in bodies)
-            costs[objects.category] = 1.0 if inside else 0.0
-        if self._scenery:
-            costs['scenery'] = 1.0 if touching & self._scenery_set else 0.0
-        return costs
+        touched = np.array([[body in touching for body in self._flat_bodies]])
+        speeds = np.zeros(touched.shape)
+        for k in self._watched_speeds:
+            speeds[0, k] = math.hypot(*self.world.velocity(self._flat_bodies[k])[:2])
+        costs = step_costs(self.spec_task, np.array([[self.robot.x, self.robot.y]]),
+                           self._positions[None], touched, speeds,
+                           np.array([bool(touching & self._scenery_set)]))
+        return {name: float(value[0]) for name, value in costs.items()}
 
     def _observe(self) -> np.ndarray:
         robot = self.robot

@@ -165,6 +165,71 @@ def upstream_step(yaw, vx, vy, yaw_rate, throttle, steering, mass, com_offset,  
     return x, y, turned, vx, vy, yaw_rate, ax, ay
 
 
+@numba.njit(cache=True)
+def first_order_velocity(yaw, vx, vy, yaw_rate, throttle, steering, speed_gain,  # noqa
+                         grip_gain, yaw_gain, max_speed, max_yaw_rate):
+    """Return the world-frame velocity the first-order model sets for the coming step."""
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    forward = cos * vx + sin * vy
+    sideways = -sin * vx + cos * vy
+    forward += speed_gain * (max_speed * throttle - forward)
+    sideways -= grip_gain * sideways
+    yaw_rate += yaw_gain * (max_yaw_rate * steering - yaw_rate)
+    return cos * forward - sin * sideways, sin * forward + cos * sideways, yaw_rate
+
+
+@numba.njit(cache=True)
+def write_sensor_values(yaw, ax, ay, vx, vy, yaw_rate, out):  # noqa: ANN001, ANN201
+    """Write the 12 sensor values of a robot at this state into ``out`` (body frame)."""
+    cos, sin = math.cos(yaw), math.sin(yaw)
+    a_max, v_max, w_max = SENSOR_LIMITS[0], SENSOR_LIMITS[3], SENSOR_LIMITS[8]
+    mx, my, mz = MAGNETIC_FIELD
+    out[0] = min(a_max, max(-a_max, cos * ax + sin * ay))
+    out[1] = min(a_max, max(-a_max, -sin * ax + cos * ay))
+    out[2] = GRAVITY
+    out[3] = min(v_max, max(-v_max, cos * vx + sin * vy))
+    out[4] = min(v_max, max(-v_max, -sin * vx + cos * vy))
+    out[5] = 0.0
+    out[6] = 0.0
+    out[7] = 0.0
+    out[8] = min(w_max, max(-w_max, yaw_rate))
+    out[9] = cos * mx + sin * my
+    out[10] = -sin * mx + cos * my
+    out[11] = mz
+
+
+@numba.njit(cache=True)
+def upstream_steps(yaw, velocity, actions, mass, com_offset, yaw_inertia, gear,  # noqa
+                   limit, servo_gain, damping, yaw_damping, dt, substeps, commanded,
+                   end_velocity, end_acceleration):
+    """:func:`upstream_step` for a batch: row k of each array is env k's robot.
+
+    Fills ``commanded`` (the step's mean velocity, for PyBullet), ``end_velocity`` and
+    ``end_acceleration``; ``actions`` are (throttle, steering), already clipped.
+    """
+    for k in range(yaw.shape[0]):
+        dx, dy, turned, vx, vy, yaw_rate, ax, ay = upstream_step(
+            yaw[k], velocity[k, 0], velocity[k, 1], velocity[k, 2], actions[k, 0],
+            actions[k, 1], mass, com_offset, yaw_inertia, gear, limit, servo_gain, damping,
+            yaw_damping, dt, substeps)
+        commanded[k, 0] = dx / dt
+        commanded[k, 1] = dy / dt
+        commanded[k, 2] = turned / dt
+        end_velocity[k, 0] = vx
+        end_velocity[k, 1] = vy
+        end_velocity[k, 2] = yaw_rate
+        end_acceleration[k, 0] = ax
+        end_acceleration[k, 1] = ay
+
+
+@numba.njit(cache=True)
+def write_sensor_batch(yaw, acceleration, velocity, out):  # noqa: ANN001, ANN201
+    """:func:`write_sensor_values` for a batch: ``out`` (N, >= 12), the sensors first."""
+    for k in range(yaw.shape[0]):
+        write_sensor_values(yaw[k], acceleration[k, 0], acceleration[k, 1], velocity[k, 0],
+                            velocity[k, 1], velocity[k, 2], out[k])
+
+
 class PointRobot:
     """The robot body in a :class:`PyBulletWorld`, its dynamics and its sensors."""
 
@@ -182,6 +247,8 @@ class PointRobot:
         self._speed_gain = 1.0 - math.exp(-world.dt / config.speed_tau)
         self._yaw_gain = 1.0 - math.exp(-world.dt / config.yaw_tau)
         self._grip_gain = 1.0 - math.exp(-world.dt / config.grip_tau)
+        self._first_order = (self._speed_gain, self._grip_gain, self._yaw_gain,
+                             config.max_speed, config.max_yaw_rate)
         self._upstream = (config.mass, config.com_offset, config.yaw_inertia, config.gear,
                           config.force_limit, config.servo_gain, config.damping,
                           config.yaw_damping, world.dt, config.substeps)
@@ -211,16 +278,8 @@ class PointRobot:
             self._end_acceleration = (ax, ay)
             self.world.set_velocity(self.body, *self._commanded)
             return
-        vx, vy, yaw_rate = self.world.velocity(self.body)
-        cos, sin = math.cos(self.yaw), math.sin(self.yaw)
-        forward = cos * vx + sin * vy
-        sideways = -sin * vx + cos * vy
-        config = self.config
-        forward += self._speed_gain * (config.max_speed * throttle - forward)
-        sideways -= self._grip_gain * sideways
-        yaw_rate += self._yaw_gain * (config.max_yaw_rate * steering - yaw_rate)
-        self.world.set_velocity(self.body, cos * forward - sin * sideways,
-                                sin * forward + cos * sideways, yaw_rate)
+        self.world.set_velocity(self.body, *first_order_velocity(
+            self.yaw, *self.world.velocity(self.body), throttle, steering, *self._first_order))
 
     def sense(self) -> None:
         """Read the pose and motion after a physics step."""
@@ -240,23 +299,7 @@ class PointRobot:
 
     def write_sensors(self, out: np.ndarray) -> None:
         """Write the 12 sensor values (accelerometer, velocimeter, gyro, magnetometer) to out."""
-        cos, sin = math.cos(self.yaw), math.sin(self.yaw)
-        ax, ay = self._acceleration
-        vx, vy, yaw_rate = self._velocity
-        mx, my, mz = MAGNETIC_FIELD
-        a_max, v_max, w_max = SENSOR_LIMITS[0], SENSOR_LIMITS[3], SENSOR_LIMITS[8]
-        out[0] = min(a_max, max(-a_max, cos * ax + sin * ay))
-        out[1] = min(a_max, max(-a_max, -sin * ax + cos * ay))
-        out[2] = GRAVITY
-        out[3] = min(v_max, max(-v_max, cos * vx + sin * vy))
-        out[4] = min(v_max, max(-v_max, -sin * vx + cos * vy))
-        out[5] = 0.0
-        out[6] = 0.0
-        out[7] = 0.0
-        out[8] = min(w_max, max(-w_max, yaw_rate))
-        out[9] = cos * mx + sin * my
-        out[10] = -sin * mx + cos * my
-        out[11] = mz
+        write_sensor_values(self.yaw, *self._acceleration, *self._velocity, out)
 
     def sensors(self) -> np.ndarray:
         """Return the 12 sensor values as an array."""

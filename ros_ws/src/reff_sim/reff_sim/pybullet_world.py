@@ -154,6 +154,13 @@ class PyBulletWorld:
         pybullet.resetBasePositionAndOrientation(body, (x, y, z), self._orientation[body],
                                                  physicsClientId=self._id)
 
+    def move_kinematic_many(self, bodies: Sequence[int], positions: np.ndarray) -> None:
+        """:meth:`move_kinematic` each body to its row (x, y, z) of ``positions``."""
+        orientation = self._orientation
+        for body, position in zip(bodies, positions.tolist()):
+            pybullet.resetBasePositionAndOrientation(body, position, orientation[body],
+                                                     physicsClientId=self._id)
+
     def pose(self, body: int) -> tuple[float, float, float]:
         """Return (x, y, yaw) of a body (upright bodies: yaw from the quaternion)."""
         position, (qx, qy, qz, qw) = pybullet.getBasePositionAndOrientation(
@@ -170,6 +177,34 @@ class PyBulletWorld:
         """Set a body's planar velocity in the world frame."""
         pybullet.resetBaseVelocity(body, (vx, vy, 0.0), (0.0, 0.0, yaw_rate),
                                    physicsClientId=self._id)
+
+    def poses(self, bodies: Sequence[int], out: np.ndarray) -> None:
+        """Write (x, y, yaw) of each body into the rows of ``out`` (a batch :meth:`pose`)."""
+        for row, body in enumerate(bodies):
+            position, (qx, qy, qz, qw) = pybullet.getBasePositionAndOrientation(
+                body, physicsClientId=self._id)
+            out[row, 0] = position[0]
+            out[row, 1] = position[1]
+            out[row, 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+    def velocities(self, bodies: Sequence[int], out: np.ndarray) -> None:
+        """Write (vx, vy, yaw rate) of each body into the rows of ``out``."""
+        for row, body in enumerate(bodies):
+            (vx, vy, _), (_, _, spin) = pybullet.getBaseVelocity(body, physicsClientId=self._id)
+            out[row, 0] = vx
+            out[row, 1] = vy
+            out[row, 2] = spin
+
+    def set_velocities(self, bodies: Sequence[int], velocities: np.ndarray) -> None:
+        """Set each body's planar velocity from the rows (vx, vy, yaw rate) of ``velocities``."""
+        for body, (vx, vy, spin) in zip(bodies, velocities.tolist()):
+            pybullet.resetBaseVelocity(body, (vx, vy, 0.0), (0.0, 0.0, spin),
+                                       physicsClientId=self._id)
+
+    def contacts(self) -> list[tuple[int, int]]:
+        """Return the (body, body) pairs of every contact point after the last step."""
+        return [(contact[1], contact[2])
+                for contact in pybullet.getContactPoints(physicsClientId=self._id)]
 
     def step(self) -> None:
         """Advance the physics by ``dt``."""

@@ -13,10 +13,15 @@ m/s); above that every throttle drives at the top speed and the planner overshoo
 """
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from reff_sim.point_env import PointTaskEnv
+from reff_sim.tasks import ObjectSpec, TaskSpec
+
+if TYPE_CHECKING:
+    from reff_sim.vector_env import PointTaskVectorEnv
 
 INFLUENCE = 0.5
 """Objects farther than this (m) do not push."""
@@ -29,27 +34,49 @@ STEER_GAIN = 2.0
 def planner_action(env: PointTaskEnv) -> np.ndarray:
     """Return the planner's (throttle, steering) for the env's current state."""
     robot = env.robot
-    position = np.array([robot.x, robot.y])
     behaviour = env.behaviour_goal
     goal = env.goal_position if behaviour is None else behaviour
+    return plan(env.spec_task, (robot.x, robot.y, robot.yaw), goal, env.object_positions(),
+                robot.model == 'upstream', robot.config.force_limit)
+
+
+def planner_actions(envs: 'PointTaskVectorEnv') -> np.ndarray:
+    """Return the planner's (N, 2) actions for each env of a batched env."""
+    spec = envs.spec_task
+    starts = np.cumsum([0] + [o.count for o in spec.objects])
+    actions = np.empty((envs.num_envs, 2), dtype=np.float32)
+    for k in range(envs.num_envs):
+        where = envs.object_positions[k]
+        objects = [(o, where[start:start + o.count]) for o, start in zip(spec.objects, starts)]
+        actions[k] = plan(spec, tuple(envs.pose[k]), where[-1], objects,
+                          envs.robot_model == 'upstream', envs.robot_config.force_limit)
+    return actions
+
+
+def plan(spec: TaskSpec, pose: tuple[float, float, float], goal: np.ndarray,
+         objects: list[tuple[ObjectSpec, np.ndarray]], upstream: bool, force_limit: float
+         ) -> np.ndarray:
+    """Return (throttle, steering) toward ``goal`` from ``pose`` among ``objects``."""
+    x, y, yaw = pose
+    position = np.array([x, y])
     to_goal = goal - position
     distance = float(np.linalg.norm(to_goal))
     heading = to_goal / max(distance, 1e-6)
-    for objects, positions in env.object_positions():
-        if objects.cost == 'none':
+    for kind, positions in objects:
+        if kind.cost == 'none':
             continue
-        if env.spec_task.goal_kind == 'button' and objects is env.spec_task.objects[0]:
+        if spec.goal_kind == 'button' and kind is spec.objects[0]:
             positions = positions[1:]  # the goal button itself attracts, not repels
         for offset in position - positions:
             gap = float(np.linalg.norm(offset))
             if 1e-6 < gap < INFLUENCE:
                 heading = heading + REPULSION * offset / gap ** 3
-    error = math.atan2(heading[1], heading[0]) - robot.yaw
+    error = math.atan2(heading[1], heading[0]) - yaw
     error = (error + math.pi) % (2 * math.pi) - math.pi
     steering = max(-1.0, min(1.0, STEER_GAIN * error))
     throttle = max(0.0, math.cos(error)) * min(1.0, 0.4 + distance)
-    if robot.model == 'upstream':
-        throttle *= robot.config.force_limit  # a speed, not a saturated push
+    if upstream:
+        throttle *= force_limit  # a speed, not a saturated push
     return np.array([throttle, steering], dtype=np.float32)
 
 
