@@ -56,12 +56,14 @@ bench: $(STAMP)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
 	$(VPY) bench/bench_reward_core.py
 	$(VPY) bench/bench_sim.py
+	$(VPY) bench/bench_vector_env.py
 	$(VPY) bench/bench_point_dynamics.py
 	$(VPY) bench/bench_nodes.py
 	$(VPY) bench/bench_bags.py
 	$(VPY) bench/bench_train.py
 	$(VPY) bench/bench_baselines.py
 	$(VPY) bench/bench_ppo_peer.py
+	$(VPY) bench/bench_train_peer.py
 
 # Mutation testing (mutmut) of the reward core, PPO's maths and the trainer's bootstrap / GAE,
 # the pseudo-LiDAR and the task reward rules (targets in tools/mutmut.cfg), on a copy of HEAD
