@@ -4,12 +4,13 @@ Benchmark of the bag layer: recorder throughput over DDS, and BagWriter against 
 1. recorder_node in its own process records one reliable LaserScan topic
    (32 beams, like the simulator's) that this process publishes at a fixed rate
    for a few seconds; it prints what was published, what the recorder received
-   and wrote (none may be lost: target >= 2,000 messages/s), and the recorder's
-   CPU use during the burst (from /proc).
+   and wrote (none may be lost: target >= 10,000 messages/s), and the recorder's
+   CPU use during the burst (from /proc); once per executor (its ``executor``
+   parameter: rclpy's EventsExecutor, the default, and the SingleThreadedExecutor).
 2. In-process writing speed of the same serialized messages into an MCAP bag:
    reff_bags.BagWriter against rosbags' rosbag2 Writer (the peer), as a ratio.
 
-    .venv/bin/python bench/bench_bags.py [--rates 2000 4000] [--seconds 5]
+    .venv/bin/python bench/bench_bags.py [--rates 2000 5000 10000] [--seconds 5]
 """
 
 import argparse
@@ -53,12 +54,13 @@ def sample_scan(k: int) -> LaserScan:
     return scan
 
 
-def recorder_burst(rate: float, seconds: float, folder: Path) -> dict:
+def recorder_burst(rate: float, seconds: float, folder: Path, executor: str) -> dict:
     """Publish at ``rate`` for ``seconds`` into a recorder process; return the counts."""
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     recorder = subprocess.Popen(
         [sys.executable, '-m', 'reff_bags.recorder_node', '--ros-args', '-p',
-         f'output:={folder}', '-p', "topics:=['/bench/scan']", '-p', 'discovery_period:=0.1'],
+         f'output:={folder}', '-p', "topics:=['/bench/scan']", '-p', 'discovery_period:=0.1',
+         '-p', f'executor:={executor}'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     while True:
         line = recorder.stdout.readline()
@@ -124,7 +126,8 @@ def writer_speed(count: int, scratch: Path) -> tuple[float, float]:
 def main() -> None:
     """Print the benchmark's figures."""
     parser = argparse.ArgumentParser(description='bag benchmark')
-    parser.add_argument('--rates', type=float, nargs='+', default=[2000.0, 4000.0])
+    parser.add_argument('--rates', type=float, nargs='+', default=[2000.0, 5000.0, 10000.0])
+    parser.add_argument('--executors', nargs='+', default=['events', 'single_threaded'])
     parser.add_argument('--seconds', type=float, default=5.0)
     parser.add_argument('--writes', type=int, default=100_000)
     args = parser.parse_args()
@@ -132,13 +135,15 @@ def main() -> None:
     scratch = Path(tempfile.mkdtemp(prefix='bench_bags_'))
     try:
         print('recorder_node over DDS (one reliable LaserScan topic, 32 beams, own process):')
-        print(f'{"target/s":>9} {"achieved/s":>10} {"published":>9} {"received":>8} '
-              f'{"written":>8} {"lost":>5} {"recorder CPU":>12}')
-        for index, rate in enumerate(args.rates):
-            row = recorder_burst(rate, args.seconds, scratch / f'burst{index}')
-            print(f'{rate:9.0f} {row["achieved_rate"]:10.0f} {row["published"]:9d} '
-                  f'{row["received"]:8d} {row["written"]:8d} '
-                  f'{row["published"] - row["written"]:5d} {row["cpu_percent"]:11.1f}%')
+        print(f'{"executor":>15} {"target/s":>9} {"achieved/s":>10} {"published":>9} '
+              f'{"received":>8} {"written":>8} {"lost":>5} {"recorder CPU":>12}')
+        for index, (rate, executor) in enumerate(
+                (r, e) for r in args.rates for e in args.executors):
+            row = recorder_burst(rate, args.seconds, scratch / f'burst{index}', executor)
+            print(f'{executor:>15} {rate:9.0f} {row["achieved_rate"]:10.0f} '
+                  f'{row["published"]:9d} {row["received"]:8d} {row["written"]:8d} '
+                  f'{row["published"] - row["written"]:5d} {row["cpu_percent"]:11.1f}%',
+                  flush=True)
         ours, peer = writer_speed(args.writes, scratch)
         print(f'writing {args.writes} serialized LaserScans in-process: BagWriter '
               f'{ours:,.0f} msg/s, rosbags Writer {peer:,.0f} msg/s ({ours / peer:.2f}x)')

@@ -52,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--seconds', type=float, default=60.0)
     parser.add_argument('--rate', type=float, default=50.0)
+    parser.add_argument('--executor', default='single_threaded',
+                        help="reward_node's executor parameter: single_threaded or events")
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(102, 200)))
@@ -59,8 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     listed = '[' + ','.join(f"'{c}'" for c in categories) + ']'
     node_process = subprocess.Popen(
         [sys.executable, '-m', 'reff_reward.reward_node', '--ros-args', '-p',
-         f'categories:={listed}', '-p', 'max_dist:=3.0'],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+         f'categories:={listed}', '-p', 'max_dist:=3.0', '-p', f'executor:={args.executor}'],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     rclpy.init()
     node = Node('bench_nodes')
     publishers = [node.create_publisher(LaserScan, f'scan/{c}', qos.SENSOR) for c in categories]
@@ -106,7 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     node.destroy_node()
     rclpy.shutdown()
     node_process.send_signal(2)
-    node_process.wait(timeout=30)
+    _, errors = node_process.communicate(timeout=30)
+    if node_process.returncode not in (0, -2):
+        print(f'reward_node exited {node_process.returncode}: {errors.strip()[-500:]}')
     values = np.array(latencies)
     print(f'reward_node across processes, {args.rate:g} Hz for {args.seconds:g} s: '
           f'{sent} scan sets of {len(categories)} scans sent, {len(values)} results received')

@@ -31,7 +31,10 @@ CATEGORIES = ['buttons', 'goal', 'hazards', 'gremlins']
 def lockstep_nodes(context, seed):
     sim = SimNode(context=context, parameter_overrides=[
         Parameter('task', value='navigation'), Parameter('level', value=1),
-        Parameter('seed', value=seed), Parameter('lockstep', value=True)])
+        Parameter('seed', value=seed), Parameter('lockstep', value=True),
+        # This test is about what the topics carry, not stalls: on a loaded machine the
+        # watchdog's re-published observations would show up as repeated records.
+        Parameter('stall_timeout', value=120.0)])
     reward = RewardNode(context=context, parameter_overrides=[
         Parameter('categories', value=CATEGORIES), Parameter('use_step_records', value=True),
         Parameter('reliable', value=True), Parameter('max_dist', value=3.0),

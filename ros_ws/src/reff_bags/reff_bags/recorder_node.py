@@ -29,6 +29,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -36,8 +37,10 @@ from reff_bags.bag_writer import BagWriter
 from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import profile_to_dict, subscription_profile
 from reff_reward import qos
-from reff_reward.discovery import run_node
+from reff_reward.discovery import make_executor, run_node
 
+DRAIN_LIMIT = 1000
+"""Messages of one topic taken per callback at most (then the executor runs the timers)."""
 STACK_TOPICS = re.compile(
     r'^/(scan/[^/]+|imu/data_raw|imu/mag|odom|cmd_vel|clock|goal_point|diagnostics'
     r'|reff/(step|episode|world|r_eff|r_int|r_total|kappa|goal_visible|reward))$')
@@ -136,11 +139,29 @@ class RecorderNode(Node):
             return
         self._channels[topic] = channel
         self._subscriptions_by_topic[topic] = self.create_subscription(
-            message_type, topic, partial(self._on_message, channel),
+            message_type, topic, partial(self._on_message, channel, topic),
             subscription_profile(offered, self.depth), raw=True)
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
-    def _on_message(self, channel: int, data: bytes, info: dict) -> None:
+    def _on_message(self, channel: int, topic: str, data: bytes, info: dict) -> None:
+        self._record(channel, data, info)
+        # Then whatever else this topic has waiting, up to DRAIN_LIMIT, without a round
+        # through the executor per message (which bounded the recorder at a few thousand
+        # messages a second); the limit keeps the timers (flush, discovery) on time.
+        subscription = self._subscriptions_by_topic.get(topic)
+        if subscription is None:
+            return
+        try:
+            with subscription.handle:
+                for _ in range(DRAIN_LIMIT):
+                    taken = subscription.handle.take_message(subscription.msg_type, True)
+                    if taken is None or self.failed:
+                        return
+                    self._record(channel, *taken)
+        except InvalidHandle:
+            pass  # destroyed meanwhile (a failed recording)
+
+    def _record(self, channel: int, data: bytes, info: dict) -> None:
         log_time = self.get_clock().now().nanoseconds
         self.received += 1
         if self.failed:
@@ -211,8 +232,12 @@ def run_recorder(args: list[str] | None = None,
                  overrides: list[Parameter] | None = None) -> int:
     """Record until Ctrl-C (or SIGTERM); return 0, 1 when the recording failed, 2 if unusable."""
     def record(node: RecorderNode) -> int:
+        # The EventsExecutor hands a raw subscription's callback no message info, so the
+        # recorder would lose every message (and each publication time).
+        executor = make_executor(node, 'single_threaded', refused={
+            'events': "rclpy's EventsExecutor gives raw subscriptions no message info"})
         while rclpy.ok() and not node.failed:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         return 0
 
     code, node = run_node(lambda: RecorderNode(parameter_overrides=overrides or []), record,

@@ -4,10 +4,11 @@ reff_benchmark: train a grid of tasks x methods x seeds, evaluate it, write one 
 Each run is ``reff_train`` with the given budget (a run whose ``final.pt`` already
 exists in ``--runs`` with the same budget is reused, so an interrupted grid
 continues); up to ``--jobs`` runs train at once, each in its own process with one
-torch thread. Each task is then evaluated by ``reff_evaluate``'s protocol and the
-report ``<output>/report.md`` gathers the tables and figures: learning curves
-(training success rate and return against steps, mean and min-max over seeds),
-success bars and timestep box plots.
+torch thread, or with ``--backend ray`` as Ray Tune trials (:mod:`reff_policy.ray_grid`).
+Each task is then evaluated by ``reff_evaluate``'s protocol and the report
+``<output>/report.md`` gathers the tables and figures: learning curves (training success
+rate and return against steps, mean and min-max over seeds), success bars and timestep
+box plots.
 """
 
 import argparse
@@ -43,18 +44,28 @@ def finished(folder: Path, total_steps: int) -> bool:
     return bool(rows) and int(rows[-1]['global_step']) >= total_steps
 
 
+def train_arguments(task: str, method: str, seed: int, args: argparse.Namespace) -> list[str]:
+    """Return the reff_train arguments of one run of the grid (either backend's)."""
+    return ['--task', task[:-1], '--level', task[-1], '--method', method, '--seed', str(seed),
+            '--total-steps', str(args.total_steps), '--output', str(args.runs.resolve())
+            ] + args.train_args.split()
+
+
 def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> None:
     """Train every run of the grid that has not finished, ``--jobs`` at a time."""
     pending = [item for item in grid
                if not finished(run_folder(args.runs, *item), args.total_steps)]
+    if args.backend == 'ray':
+        from reff_policy.ray_grid import train_on_ray
+        if pending:
+            train_on_ray([train_arguments(*item, args) for item in pending], args)
+        return
     running: list[subprocess.Popen] = []
     while pending or running:
         while pending and len(running) < args.jobs:
             task, method, seed = pending.pop(0)
-            command = [sys.executable, '-m', 'reff_policy.train', '--task', task[:-1],
-                       '--level', task[-1], '--method', method, '--seed', str(seed),
-                       '--total-steps', str(args.total_steps), '--output', str(args.runs),
-                       '--resume'] + args.train_args.split()
+            command = [sys.executable, '-m', 'reff_policy.train', '--resume'] + train_arguments(
+                task, method, seed, args)
             log = open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a')
             print(f'training {task} {method} seed {seed}', flush=True)
             running.append(subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT))
@@ -184,6 +195,18 @@ def main(argv: list[str] | None = None) -> int:
                         help="more reff_train options, e.g. '--num-envs 4 --rollout-steps 200'")
     parser.add_argument('--runs', type=Path, default=Path('runs'))
     parser.add_argument('--output', type=Path, default=Path('results'))
+    parser.add_argument('--backend', choices=('local', 'ray'), default='local',
+                        help="where the runs train: 'local' (processes of this machine) or "
+                             "'ray' (Ray Tune trials; needs ray[tune], see docs/training.md)")
+    parser.add_argument('--address', default='',
+                        help="ray: the cluster to join (e.g. 'auto' or HOST:6379); none starts "
+                             'a local Ray with --jobs x --cpus-per-trial CPUs')
+    parser.add_argument('--storage', type=Path, default=None,
+                        help='ray: where Tune keeps its experiments and checkpoints (default '
+                             '<runs>/ray; on a cluster, storage every node sees)')
+    parser.add_argument('--cpus-per-trial', type=int, default=1, help='ray: CPUs per run')
+    parser.add_argument('--max-failures', type=int, default=2,
+                        help='ray: retries of a failed run, from its last checkpoint')
     parser.add_argument('--no-train', action='store_true',
                         help='train nothing: report the runs that have finished, say which '
                              'are missing')

@@ -15,6 +15,7 @@ checkpoints are written atomically and a killed run resumes from the last one
 TensorBoard so that each update appears once.
 """
 
+from collections.abc import Callable
 import csv
 from dataclasses import asdict
 import json
@@ -158,8 +159,13 @@ class Trainer:
         return True
 
     # ---------------------------------------------------------------- training
-    def run(self) -> dict[str, float]:
-        """Train until ``total_steps``; return the last update's metrics."""
+    def run(self, on_update: Callable[[dict[str, float], Path | None], None] | None = None
+            ) -> dict[str, float]:
+        """Train until ``total_steps``; return the last update's metrics.
+
+        ``on_update(metrics, checkpoint)`` is called after every update, with the path of
+        the checkpoint written at that update or None (the Ray grid reports through it).
+        """
         config = self.config
         envs_count, horizon = config.num_envs, config.rollout_steps
         size = self.layout.size
@@ -306,8 +312,9 @@ class Trainer:
                         board.add_scalar(f'{TENSORBOARD_GROUPS[key]}/{key}', metrics[key],
                                          self.global_step)
                     board.flush()
-                if self.update % config.checkpoint_every == 0:
-                    self.save()
+                saved = self.save() if self.update % config.checkpoint_every == 0 else None
+                if on_update is not None:
+                    on_update(metrics, saved)
                 if not self.quiet:
                     print(f'[{config.run_name}] {self.global_step:>9d}/{config.total_steps} '
                           f'steps  return {metrics["episode_return"]:8.3f}  success '

@@ -8,8 +8,10 @@ import sys
 import threading
 import time
 
+from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -120,9 +122,38 @@ def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
     return code, node
 
 
-def _spin(node: Node) -> int:
-    executor = SingleThreadedExecutor()
+EXECUTORS = ('events', 'single_threaded')
+"""The executors a node can spin on (its ``executor`` parameter): rclpy's EventsExecutor
+(dispatch in C++; the default of sim_node, reward_node and policy_node) or the
+SingleThreadedExecutor (the fallback, should the events one misbehave)."""
+
+
+def make_executor(node: Node, default: str = 'events',
+                  refused: dict[str, str] | None = None) -> Executor:
+    """Return the executor the node's ``executor`` parameter names, with the node added.
+
+    Declares the read-only parameter (``default`` unless overridden) on first use;
+    ValueError for an unknown name or one in ``refused`` (name -> why not here).
+    """
+    refused = refused or {}
+    if not node.has_parameter('executor'):
+        allowed = [name for name in EXECUTORS if name not in refused]
+        node.declare_parameter('executor', default, ParameterDescriptor(
+            description=f'the executor that spins this node: {" or ".join(allowed)}',
+            read_only=True))
+    name = node.get_parameter('executor').value
+    if name in refused:
+        raise ValueError(f'executor {name!r} is not for {node.get_name()}: {refused[name]}')
+    if name not in EXECUTORS:
+        raise ValueError(f'executor must be one of {", ".join(EXECUTORS)}, got {name!r}')
+    executor = (EventsExecutor(context=node.context) if name == 'events'
+                else SingleThreadedExecutor(context=node.context))
     executor.add_node(node)
+    return executor
+
+
+def _spin(node: Node) -> int:
+    executor = make_executor(node)
     # A bounded wait: Python runs the signal handler only between waits. A node that
     # sets ``finished`` (policy_node after online training) ends the loop.
     while not getattr(node, 'finished', False):
