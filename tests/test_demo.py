@@ -113,8 +113,10 @@ def test_demo_timeout_stops_and_evaluates_what_was_recorded(tmp_path):
     # Past the deadline at the first look, before any of the 50 episodes ended.
     assert ('reff_demo: --timeout 0 s reached after 0 episode(s); evaluating what was '
             'recorded') in result.stdout, result.stdout
-    assert ('[3/4] stopped: sim_node (0), reward_node (0), policy_node (0), recorder_node (0)'
-            in result.stdout), result.stdout
+    # policy_node starts last and may still be importing torch when a deadline of 0 s stops
+    # it: Python then ends on the SIGINT itself (-2) before it made any DDS entity.
+    assert re.search(r'\[3/4\] stopped: sim_node \(0\), reward_node \(0\), policy_node '
+                     r'\((0|-2)\), recorder_node \(0\)', result.stdout), result.stdout
     assert '[4/4] offline evaluation of the bag:' in result.stdout
     # The report is of the bag as it was left (stopped that early, it may hold a few steps
     # or none): its episodes and their steps.
