@@ -324,3 +324,26 @@ def test_policy_node_commands_throttle_and_steering_and_the_sim_moves_by_them(
     np.testing.assert_array_equal(topic_poses, poses[ACTION])
     assert np.abs(poses[ACTION][-1] - poses[ACTION[::-1]][-1]).max() > 0.01
     assert np.abs(topic_poses[-1] - topic_poses[0]).max() > 0.01
+
+
+def test_a_node_spins_on_the_executor_its_parameter_names_and_refuses_a_bad_one():
+    from reff_reward.discovery import make_executor
+
+    with ros_context() as context:
+        plain = Node('plain_executor', context=context)
+        executor = make_executor(plain)
+        assert isinstance(executor, SingleThreadedExecutor)
+        assert plain.get_parameter('executor').value == 'single_threaded'
+        assert plain.describe_parameter('executor').read_only
+        executor.shutdown()
+        events = Node('events_executor', context=context, parameter_overrides=[
+            Parameter('executor', value='events')])
+        executor = make_executor(events)
+        assert not isinstance(executor, SingleThreadedExecutor)
+        executor.shutdown()
+        for name, refused, reason in (('bogus', None, 'must be one of'),
+                                      ('events', {'events': 'not here'}, 'not here')):
+            node = Node(f'refusing_{name}', context=context, parameter_overrides=[
+                Parameter('executor', value=name)])
+            with pytest.raises(ValueError, match=reason):
+                make_executor(node, refused=refused)

@@ -234,7 +234,7 @@ def run_recorder(args: list[str] | None = None,
     def record(node: RecorderNode) -> int:
         # The EventsExecutor hands a raw subscription's callback no message info, so the
         # recorder would lose every message (and each publication time).
-        executor = make_executor(node, 'single_threaded', refused={
+        executor = make_executor(node, refused={
             'events': "rclpy's EventsExecutor gives raw subscriptions no message info"})
         while rclpy.ok() and not node.failed:
             executor.spin_once(timeout_sec=0.1)

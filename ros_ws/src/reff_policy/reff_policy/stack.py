@@ -29,7 +29,7 @@ from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
     trained_robot_model)
-from reff_reward.discovery import PARENT_PID_VARIABLE
+from reff_reward.discovery import EXECUTORS, PARENT_PID_VARIABLE
 from reff_reward.lockstep import new_session
 from reff_sim.tasks import task_spec
 
@@ -48,8 +48,10 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
     session = new_session()
     categories = '[' + ','.join(f"'{c}'" for c in spec.categories) + ']'
 
+    executor = getattr(args, 'executor', 'single_threaded')
+
     def command(module: str, parameters: dict[str, str]) -> list[str]:
-        line = [sys.executable, '-m', module, '--ros-args']
+        line = [sys.executable, '-m', module, '--ros-args', '-p', f'executor:={executor}']
         for key, value in parameters.items():
             line += ['-p', f'{key}:={value}']
         return line
@@ -107,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=None,
                         help='stop this many seconds after every node is up (default: run until '
                              'Ctrl-C)')
+    parser.add_argument('--executor', choices=EXECUTORS, default='single_threaded',
+                        help="the nodes' executor: the SingleThreadedExecutor or rclpy's "
+                             'experimental EventsExecutor (docs/nodes.md)')
     training = parser.add_argument_group('online training (policy_node mode:=train)')
     training.add_argument('--train', action='store_true',
                           help='train the policy over the topics (needs --lockstep); the '

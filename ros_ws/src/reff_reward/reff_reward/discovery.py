@@ -122,13 +122,13 @@ def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
     return code, node
 
 
-EXECUTORS = ('events', 'single_threaded')
-"""The executors a node can spin on (its ``executor`` parameter): rclpy's EventsExecutor
-(dispatch in C++; the default of sim_node, reward_node and policy_node) or the
-SingleThreadedExecutor (the fallback, should the events one misbehave)."""
+EXECUTORS = ('single_threaded', 'events')
+"""The executors a node can spin on (its ``executor`` parameter): the SingleThreadedExecutor
+(the default) or rclpy's experimental EventsExecutor (dispatch in C++: faster, but online
+training over it learnt from different data, not yet understood; docs/nodes.md)."""
 
 
-def make_executor(node: Node, default: str = 'events',
+def make_executor(node: Node, default: str = 'single_threaded',
                   refused: dict[str, str] | None = None) -> Executor:
     """Return the executor the node's ``executor`` parameter names, with the node added.
 
