@@ -124,8 +124,8 @@ def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
 
 EXECUTORS = ('single_threaded', 'events')
 """The executors a node can spin on (its ``executor`` parameter): the SingleThreadedExecutor
-(the default) or rclpy's experimental EventsExecutor (dispatch in C++: faster, but online
-training over it learnt from different data, not yet understood; docs/nodes.md)."""
+(the default) or rclpy's experimental EventsExecutor (dispatch in C++: faster; whether it
+changes what online training learns from is not settled yet, docs/nodes.md)."""
 
 
 def make_executor(node: Node, default: str = 'single_threaded',
