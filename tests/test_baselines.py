@@ -417,3 +417,71 @@ def test_each_baseline_trains_through_the_real_trainer(method, tmp_path):
         demonstrations = int(trainer.pretraining['demonstration_steps'])
         assert demonstrations > 0
         assert int(rows[0]['global_step']) == demonstrations + 128
+
+
+def gcpo_trainer(tmp_path, **gcpo):
+    """Return a small GCPO trainer whose anchor holds its (untrained) policy as cloned."""
+    from reff_policy.baselines.baseline_config import GCPOConfig
+
+    config = TrainConfig(task='navigation', level=0, method='gcpo', num_envs=2,
+                         rollout_steps=8, minibatch_size=8, total_steps=1000,
+                         output=str(tmp_path), tensorboard=False, gcpo=GCPOConfig(**gcpo))
+    trainer = Trainer(config, quiet=True)
+    trainer.baseline.anchor.capture(trainer.model, trainer.global_step)
+    return trainer
+
+
+def a_rollout(trainer, count=16):
+    generator = torch.Generator().manual_seed(0)
+    observations = torch.randn(count, trainer.layout.size, generator=generator)
+    actions = torch.randn(count, 2, generator=generator)
+    with torch.no_grad():
+        distribution, _ = trainer.model(observations)
+        old = distribution.log_prob(actions).sum(-1)
+    return (observations, actions, old, torch.randn(count, generator=generator),
+            torch.randn(count, generator=generator))
+
+
+def test_gcpo_warms_its_value_head_up_with_the_cloned_policy_frozen(tmp_path):
+    trainer = gcpo_trainer(tmp_path, value_warmup_fraction=0.5)
+    anchor = trainer.baseline.anchor
+    assert anchor.warmup_end == 500 and anchor.warming_up(trainer.global_step)
+    before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    trainer._update(*a_rollout(trainer))
+    after = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    for key in before:
+        moved = not torch.equal(before[key], after[key])
+        assert moved == key.startswith(('critic', 'log_std')), key
+    assert all(p.requires_grad for p in trainer.model.parameters())
+    trainer.global_step = anchor.warmup_end
+    trainer._update(*a_rollout(trainer))
+    assert not torch.equal(after['trunk.0.weight'], trainer.model.state_dict()['trunk.0.weight'])
+
+
+def test_gcpo_penalises_the_kl_from_its_cloned_policy(tmp_path):
+    trainer = gcpo_trainer(tmp_path, value_warmup_fraction=0.0)
+    anchor = trainer.baseline.anchor
+    observations = a_rollout(trainer)[0]
+    distribution, _ = trainer.model(observations)
+    assert anchor.penalty(distribution, observations).item() == 0.0
+    with torch.no_grad():
+        trainer.model.log_std += 0.5
+        trainer.model.actor.bias += 0.3
+    distribution, _ = trainer.model(observations)
+    cloned, _ = anchor.reference(observations)
+    expected = 0.1 * torch.distributions.kl_divergence(cloned, distribution).sum(-1).mean()
+    penalty = anchor.penalty(distribution, observations)
+    assert penalty.item() == pytest.approx(expected.item()) and penalty.item() > 0.0
+    penalty.backward()
+    assert trainer.model.actor.bias.grad.abs().sum() > 0
+    assert all(p.grad is None for p in anchor.reference.parameters())
+    metrics = trainer._update(*a_rollout(trainer))
+    assert metrics['penalty'] > 0.0
+    # The anchor resumes with its run: the same cloned policy and warm-up end.
+    trainer.save()
+    resumed = Trainer(trainer.config, quiet=True)
+    assert resumed.resume()
+    for a, b in zip(resumed.baseline.anchor.reference.state_dict().values(),
+                    anchor.reference.state_dict().values()):
+        assert torch.equal(a, b)
+    assert resumed.baseline.anchor.warmup_end == anchor.warmup_end

@@ -7,7 +7,10 @@ over topics (:mod:`reff_policy.online_ppo`), so both optimise the same losses
 limit.
 """
 
+from collections.abc import Callable
+
 import torch
+from torch.distributions import Normal
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.config import TrainConfig
@@ -17,14 +20,20 @@ from reff_policy.ppo import clipped_policy_loss, normalize, value_loss
 def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, config: TrainConfig,
                seed: int, observations: torch.Tensor, actions: torch.Tensor,
                old_log_probs: torch.Tensor, advantages: torch.Tensor,
-               returns: torch.Tensor) -> dict[str, float]:
+               returns: torch.Tensor,
+               penalty: Callable[[Normal, torch.Tensor], torch.Tensor] | None = None
+               ) -> dict[str, float]:
     """Run ``config.epochs`` epochs over the flat rollout; return the mean losses.
 
-    ``seed`` fixes the minibatch order, so a seeded run repeats exactly.
+    ``seed`` fixes the minibatch order, so a seeded run repeats exactly. ``penalty(
+    distribution, observations)``, when given, is added to each minibatch's loss (GCPO's
+    KL toward its cloned policy) and its mean reported as ``penalty``.
     """
     count = observations.shape[0]
     generator = torch.Generator().manual_seed(seed)
     totals = {'policy_loss': 0.0, 'value_loss': 0.0, 'entropy': 0.0}
+    if penalty is not None:
+        totals['penalty'] = 0.0
     batches = 0
     for _ in range(config.epochs):
         order = torch.randperm(count, generator=generator)
@@ -37,6 +46,10 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, config: Tra
                                          normalize(advantages[index]), config.clip)
             critic = value_loss(value, returns[index])
             loss = policy + config.value_coefficient * critic - config.entropy * entropy
+            if penalty is not None:
+                extra = penalty(distribution, observations[index])
+                loss = loss + extra
+                totals['penalty'] += extra.item()
             optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), config.max_grad_norm)

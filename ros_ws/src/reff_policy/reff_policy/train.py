@@ -44,9 +44,10 @@ from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWra
 METRICS = ('update', 'global_step', 'episodes', 'episode_return', 'episode_length',
            'success_rate', 'intrinsic_per_step', 'policy_loss', 'value_loss', 'entropy',
            'action_std', 'explained_variance', 'steps_per_second', 'seconds_per_update',
-           'bonus_seconds', 'behaviour_goals', 'behaviour_goals_reached')
+           'bonus_seconds', 'behaviour_goals', 'behaviour_goals_reached', 'penalty')
 TENSORBOARD_GROUPS = dict.fromkeys(METRICS, 'charts') | dict.fromkeys(
-    ('policy_loss', 'value_loss', 'entropy', 'action_std', 'explained_variance'), 'losses') | (
+    ('policy_loss', 'value_loss', 'entropy', 'action_std', 'explained_variance', 'penalty'),
+    'losses') | (
     dict.fromkeys(('steps_per_second', 'seconds_per_update', 'bonus_seconds'), 'speed'))
 """TensorBoard sections, as CleanRL groups them."""
 
@@ -142,6 +143,9 @@ class Trainer:
                  'global_step': self.global_step, 'episodes': self.episodes}
         if optimizer:
             extra['optimizer'] = self.optimizer.state_dict()
+            if self.baseline is not None and self.baseline.anchor is not None \
+                    and self.baseline.anchor.reference is not None:
+                extra['anchor'] = self.baseline.anchor.state()
         save_checkpoint(path, self.model, self.layout, extra)
         return path
 
@@ -155,6 +159,8 @@ class Trainer:
         self.optimizer.load_state_dict(extra['optimizer'])
         self.update, self.global_step = int(extra['update']), int(extra['global_step'])
         self.episodes = int(extra['episodes'])
+        if 'anchor' in extra and self.baseline is not None and self.baseline.anchor is not None:
+            self.baseline.anchor.restore(extra['anchor'], self.model)
         seed_everything(self.config.seed + self.update)
         return True
 
@@ -184,6 +190,8 @@ class Trainer:
             self.pretraining['seconds'] = time.perf_counter() - started
             # The demonstrations are environment steps too: they count in the budget.
             self.global_step += int(self.pretraining.get('demonstration_steps', 0))
+            if baseline.anchor is not None:
+                baseline.anchor.capture(self.model, self.global_step)
             if not self.quiet:
                 print(f'[{config.run_name}] pretraining: {self.pretraining}', flush=True)
         # What only a baseline reads: the true next observations and r_ext of the rollout.
@@ -211,7 +219,9 @@ class Trainer:
             board = SummaryWriter(str(self.folder / 'tensorboard'),
                                   purge_step=self.global_step + 1 if self.global_step else None)
         with open(csv_path, 'w' if new_file else 'a', newline='') as stream:
-            writer = csv.DictWriter(stream, fieldnames=METRICS)
+            # A run resumed from before a column existed keeps its file's columns.
+            columns = METRICS if new_file else _columns(csv_path)
+            writer = csv.DictWriter(stream, fieldnames=columns, extrasaction='ignore')
             if new_file:
                 writer.writeheader()
             while self.global_step < config.total_steps:
@@ -295,6 +305,7 @@ class Trainer:
                     'episode_length': _mean(finished_lengths),
                     'success_rate': _mean(finished_success),
                     'intrinsic_per_step': float(intrinsic.mean()),
+                    'penalty': 0.0,  # GCPO's KL toward its cloned policy; 0 for the others
                     **losses,
                     'explained_variance': explained_variance(values.reshape(-1),
                                                              returns.reshape(-1)),
@@ -343,9 +354,20 @@ class Trainer:
     def _update(self, observations: torch.Tensor, actions: torch.Tensor,
                 old_log_probs: torch.Tensor, advantages: torch.Tensor,
                 returns: torch.Tensor) -> dict[str, float]:
-        return ppo_update(self.model, self.optimizer, self.config,
-                          self.config.seed * 100003 + self.update, observations, actions,
-                          old_log_probs, advantages, returns)
+        anchor = self.baseline.anchor if self.baseline is not None else None
+        penalty = anchor.penalty if anchor is not None and anchor.coefficient > 0 else None
+        # GCPO's value warm-up: the cloned trunk and actor take no step (Adam skips them).
+        frozen = (anchor.frozen_in_warmup(self.model)
+                  if anchor is not None and anchor.warming_up(self.global_step) else [])
+        for parameter in frozen:
+            parameter.requires_grad_(False)
+        try:
+            return ppo_update(self.model, self.optimizer, self.config,
+                              self.config.seed * 100003 + self.update, observations, actions,
+                              old_log_probs, advantages, returns, penalty)
+        finally:
+            for parameter in frozen:
+                parameter.requires_grad_(True)
 
 
 def keep_rows_up_to(metrics_csv: Path, update: int) -> int:
@@ -364,6 +386,11 @@ def keep_rows_up_to(metrics_csv: Path, update: int) -> int:
         writer.writerows(kept)
     temporary.replace(metrics_csv)
     return len(rows) - len(kept)
+
+
+def _columns(metrics_csv: Path) -> list[str]:
+    with open(metrics_csv, newline='') as stream:
+        return next(csv.reader(stream), None) or list(METRICS)
 
 
 def _mean(values: list) -> float:

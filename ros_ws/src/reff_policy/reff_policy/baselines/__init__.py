@@ -36,6 +36,8 @@ class Baseline:
     """A goal source with ``choose()`` and ``observe(batch)`` (MEGA, GCPO)."""
     pretrain: Callable | None = None
     """Called once with the policy before training (GCPO)."""
+    anchor: object | None = None
+    """Fine-tuning terms toward the pretrained policy (GCPO's ClonedPolicyAnchor)."""
 
     @property
     def needs_positions(self) -> bool:

@@ -157,10 +157,22 @@ class GCPOConfig:
     """Demonstration steps per behavioural-cloning step (ours)."""
     curriculum_probability: float = 0.5
     """Share of training episodes whose goal is a curriculum goal (the rest: the task's)."""
+    kl_coefficient: float = 0.1
+    """Fine-tuning adds this times KL(cloned policy || policy) to PPO's loss (the authors'
+    0.1); 0 turns it off."""
+    value_warmup_fraction: float = 0.1
+    """Share of the budget, after cloning, in which only the critic head (and the log-std)
+    learn, the cloned trunk and actor frozen: the authors' 1e6 value-head steps before 1e7 of
+    fine-tuning, here inside the budget."""
 
     def __post_init__(self) -> None:
         _check_positive(self, 'demo_episodes', 'bc_epochs', 'bc_learning_rate',
                         'bc_minibatch_size')
+        if not self.kl_coefficient >= 0.0:
+            raise ValueError(f'GCPOConfig.kl_coefficient must be >= 0, got {self.kl_coefficient}')
+        if not 0.0 <= self.value_warmup_fraction < 1.0:
+            raise ValueError('GCPOConfig.value_warmup_fraction must be in [0, 1), got '
+                             f'{self.value_warmup_fraction}')
         if not 0.0 <= self.curriculum_probability <= 1.0:
             raise ValueError('GCPOConfig.curriculum_probability must be in [0, 1], got '
                              f'{self.curriculum_probability}')

@@ -13,7 +13,15 @@ Their Algorithm 1 in two stages:
    least dense (MEGA's criterion, :mod:`.mega`), ending when it is reached; the
    rest pursue the task goal. Our policy is goal-conditioned through its goal
    LiDAR, which shows whichever goal is being pursued.
+
+As the authors' code fine-tunes (:class:`ClonedPolicyAnchor`): first only the value head
+learns, the cloned policy frozen, for ``value_warmup_fraction`` of the budget; throughout,
+PPO's loss carries ``kl_coefficient`` x KL(cloned policy || policy), which keeps the
+policy near what it cloned.
 """
+
+import copy
+
 
 import numpy as np
 import torch
@@ -57,6 +65,52 @@ def behaviour_cloning(model: ActorCritic, observations: np.ndarray, actions: np.
             'demonstration_steps': float(count)}
 
 
+class ClonedPolicyAnchor:
+    """GCPO's fine-tuning terms: a KL penalty toward the cloned policy, a value warm-up."""
+
+    def __init__(self, config: GCPOConfig, total_steps: int) -> None:
+        """Anchor to the policy :meth:`capture` is given, for a run of ``total_steps``."""
+        self.coefficient = config.kl_coefficient
+        self.warmup_steps = int(config.value_warmup_fraction * total_steps)
+        self.reference: ActorCritic | None = None
+        self.warmup_end = 0
+        """The global step at which the warm-up ends (set by :meth:`capture`)."""
+
+    def capture(self, model: ActorCritic, global_step: int) -> None:
+        """Keep a frozen copy of the cloned policy; the warm-up starts at ``global_step``."""
+        self.reference = copy.deepcopy(model).eval()
+        self.reference.requires_grad_(False)
+        self.warmup_end = global_step + self.warmup_steps
+
+    def penalty(self, distribution: torch.distributions.Normal,
+                observations: torch.Tensor) -> torch.Tensor:
+        """Return coefficient x the batch's mean KL(cloned || current), summed over actions."""
+        with torch.no_grad():
+            cloned, _ = self.reference(observations)
+        divergence = torch.distributions.kl_divergence(cloned, distribution).sum(-1).mean()
+        return self.coefficient * divergence
+
+    def warming_up(self, global_step: int) -> bool:
+        """Tell whether only the critic head (and log-std) may learn at ``global_step``."""
+        return global_step < self.warmup_end
+
+    @staticmethod
+    def frozen_in_warmup(model: ActorCritic) -> list[torch.nn.Parameter]:
+        """Return what the warm-up freezes: the shared trunk and the actor's mean head."""
+        return [*model.trunk.parameters(), *model.actor.parameters()]
+
+    def state(self) -> dict:
+        """Return what a checkpoint keeps to resume the anchor."""
+        return {'reference': self.reference.state_dict(), 'warmup_end': self.warmup_end}
+
+    def restore(self, state: dict, model: ActorCritic) -> None:
+        """Resume from :meth:`state` (``model`` gives the network's shape)."""
+        self.reference = copy.deepcopy(model).eval()
+        self.reference.load_state_dict(state['reference'])
+        self.reference.requires_grad_(False)
+        self.warmup_end = int(state['warmup_end'])
+
+
 def make_gcpo(config) -> Baseline:
     """Return GCPO's parts for a TrainConfig: the cloning step and the curriculum."""
     gcpo = config.gcpo
@@ -81,4 +135,5 @@ def make_gcpo(config) -> Baseline:
 
     source = DensityGoalSource(config.mega, config.seed, max_steps=config.max_episode_steps,
                                terminate=True, probability=gcpo.curriculum_probability)
-    return Baseline(goals=source, pretrain=pretrain)
+    return Baseline(goals=source, pretrain=pretrain,
+                    anchor=ClonedPolicyAnchor(gcpo, config.total_steps))
