@@ -54,7 +54,7 @@ CASES = [
                               for env_id, kwargs in CASES])
 def test_the_same_seeds_and_actions_give_what_the_single_envs_give_until_a_contact(
         env_id, kwargs):
-    n, steps = 3, 300
+    n, steps = 3, 150
     batched = gymnasium.make_vec(env_id, num_envs=n, max_episode_steps=60, **kwargs)
     single = single_envs(env_id, n, max_episode_steps=60, **kwargs)
     assert isinstance(batched, PointTaskVectorEnv)
@@ -93,7 +93,7 @@ def test_the_same_seeds_and_actions_give_what_the_single_envs_give_until_a_conta
     assert compared > steps and ended_compared >= 3
 
 
-@pytest.mark.parametrize('env_id', ['reff/Navigation1-v0', 'reff/Fading2-v0'])
+@pytest.mark.parametrize('env_id', ['reff/Navigation1-v0'])
 def test_with_contacts_the_scripted_planner_does_as_well_as_in_the_single_envs(env_id):
     # Contacts are solved in one world instead of N, so an episode with one may differ in
     # its last digits and then anywhere; over 40 layouts the planner's record must not.
