@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 import os
 import random
+import subprocess
 import time
 
 import rclpy
@@ -141,3 +142,14 @@ def graph_node_names(domain_id: int, window: float = DISCOVERY_WINDOW) -> set[st
         context.destroy()
     seen.discard('reff_leak_checker')
     return seen
+
+
+def finish(process: subprocess.Popen, timeout: float = 60.0) -> str:
+    """Return the output of a process that is ending (killed if it does not end in time)."""
+    try:
+        output, _ = process.communicate(timeout=timeout)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate(timeout=10)
+    return output

@@ -29,7 +29,7 @@ from reff_bags.qos_profiles import profile_to_dict
 from reff_bags.recorder_node import RecorderNode
 from reff_reward import qos
 from reff_reward.conversions import ns_to_time
-from ros_helpers import fresh_domain, Probe, ros_context, spin_until
+from ros_helpers import finish, fresh_domain, Probe, ros_context, spin_until
 
 STRINGS = ['/test/keep', '/test/skip/one', '/other', '/scan/front', '/reff/graph']
 
@@ -41,17 +41,6 @@ def start(domain: int, module: str, *parameters: str, **popen: object) -> subpro
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, env=dict(os.environ, PYTHONUNBUFFERED='1',
                                                 ROS_DOMAIN_ID=str(domain)), **popen)
-
-
-def finish(process: subprocess.Popen, timeout: float = 30.0) -> str:
-    """Return the output of a process that is ending (killed if it does not)."""
-    try:
-        output, _ = process.communicate(timeout=timeout)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate(timeout=10)
-    return output
 
 
 def test_min_free_space_is_refused_at_start_with_the_reason(tmp_path):

@@ -30,7 +30,7 @@ from reff_bags.bag_writer import BagWriter
 from reff_bags.qos_profiles import profile_to_dict
 from reff_reward import qos
 from reff_reward.conversions import ns_to_time
-from ros_helpers import fresh_domain, ros_context, spin_until
+from ros_helpers import finish, fresh_domain, ros_context, spin_until
 
 BIN = Path(sys.executable).parent
 SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'
@@ -41,16 +41,6 @@ def run(command: str, *arguments: str, domain: int) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, text=True,
                             env=dict(os.environ, PYTHONUNBUFFERED='1',
                                      ROS_DOMAIN_ID=str(domain)))
-
-
-def finish(process: subprocess.Popen, timeout: float = 60.0) -> str:
-    try:
-        output, _ = process.communicate(timeout=timeout)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate(timeout=10)
-    return output
 
 
 def recorded(diagnostics: list) -> int:
