@@ -278,7 +278,8 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         everyone = np.arange(self.num_envs)
         self._observe(everyone)
         terminated = success.copy()
-        truncated = (self._steps >= self.max_episode_steps) & ~terminated
+        # As Gymnasium's TimeLimit: the last step truncates, success on it or not.
+        truncated = self._steps >= self.max_episode_steps
         info = dict([(f'cost_{name}', costs[name]) for name in self.cost_names]
                     + [('cost', cost), ('dense_reward', dense), ('success', success),
                        ('goal_visible', self._goal_visible()),
