@@ -221,12 +221,13 @@ def test_reff_play_options(tmp_path):
     assert values and values == list(range(2, 2 + len(values)))  # the tail may be cut
     assert 'played 8 messages' in output
     # --delay 3 before the first; then the bag's 100 ms at 4x: message k never before 25 k ms
-    # after the first (a late one may be followed closely by the next, on schedule, on a
-    # loaded machine).
+    # after the first, within 10 ms (on a loaded machine a message, the first one too, may be
+    # a few ms late and the next one on schedule; playing at 5x would be 35 ms early by the
+    # eighth).
     playing = next(line for line in output.splitlines() if 'topics at 4x' in line)
     times = [stamp * 1e-9 for stamp, _ in heard['/test/z']]
     assert times[0] - log_time(playing) >= 3.0
-    assert all(t - times[0] >= 0.025 * k - 0.001 for k, t in enumerate(times)), times
+    assert all(t - times[0] >= 0.025 * k - 0.010 for k, t in enumerate(times)), times
 
 
 def cut(bag: Path, into: Path, share: float = 0.6) -> Path:

@@ -135,7 +135,7 @@ def test_reward_node_on_the_real_recording(real_scans):
         goal.point.x, goal.point.y = 1.5, 0.0
         goal_topic.publish(goal)
         assert spin_until(executor, lambda: reward._goal is not None, 5.0)
-        period = 0.1  # the recording's 10 Hz
+        period = 0.025  # 4x the recording's 10 Hz: a fast driver, and a shorter test
         resent = 0
         for k, scan in enumerate(scans):
             due = time.monotonic() + period
