@@ -7,8 +7,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from reff_policy.benchmark import finished, run_folder, train_grid
+from reff_policy.benchmark import finished, run_folder, train_arguments, train_grid
 from reff_policy.checkpoint import load_checkpoint
+from reff_policy.config import config_from_arguments, parser_for, TrainConfig
+from reff_policy.train import Trainer
 
 pytest.importorskip('ray.tune')
 
@@ -54,11 +56,16 @@ def test_ray_trains_the_runs_the_local_backend_trains(tmp_path):
 def test_a_grid_whose_runs_have_finished_starts_no_ray(tmp_path, monkeypatch):
     runs = tmp_path / 'runs'
     runs.mkdir()
-    train_grid(GRID[:1], grid_args(runs, 'local'))
+    args = grid_args(runs, 'ray')
+    # The finished run, trained in this process as reff_train would train it.
+    parser = parser_for(TrainConfig, 'reff_train')
+    Trainer(config_from_arguments(TrainConfig, vars(parser.parse_args(
+        train_arguments(*GRID[0], args)))), quiet=True).run()
+    assert finished(run_folder(runs, *GRID[0]), 160)
 
     def refuse(*_: object) -> None:
         raise AssertionError('ray was started for a finished grid')
 
     import reff_policy.ray_grid
     monkeypatch.setattr(reff_policy.ray_grid, 'train_on_ray', refuse)
-    train_grid(GRID[:1], grid_args(runs, 'ray'))
+    train_grid(GRID[:1], args)
