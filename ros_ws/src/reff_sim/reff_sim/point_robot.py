@@ -102,6 +102,14 @@ class PointRobotConfig:
     substeps: int = 10
     """upstream: physics substeps per 0.02 s step (MuJoCo's 2 ms timestep)."""
 
+    def first_order_gains(self, dt: float) -> tuple[float, float, float, float, float]:
+        """Return first_order_velocity's gains for steps of ``dt``.
+
+        The speed, grip and yaw gains, then max_speed and max_yaw_rate.
+        """
+        return (1.0 - math.exp(-dt / self.speed_tau), 1.0 - math.exp(-dt / self.grip_tau),
+                1.0 - math.exp(-dt / self.yaw_tau), self.max_speed, self.max_yaw_rate)
+
     def __post_init__(self) -> None:
         for name in ('radius', 'height', 'max_speed', 'max_yaw_rate', 'speed_tau', 'yaw_tau',
                      'grip_tau', 'mass', 'yaw_inertia', 'gear', 'force_limit', 'servo_gain',
@@ -244,11 +252,7 @@ class PointRobot:
         self.body = world.add_body('cylinder', [config.radius, 2.0 * config.height],
                                    config.height, mass=1.0, group=ROBOT_GROUP, solid=True,
                                    seen_by_rays=False)
-        self._speed_gain = 1.0 - math.exp(-world.dt / config.speed_tau)
-        self._yaw_gain = 1.0 - math.exp(-world.dt / config.yaw_tau)
-        self._grip_gain = 1.0 - math.exp(-world.dt / config.grip_tau)
-        self._first_order = (self._speed_gain, self._grip_gain, self._yaw_gain,
-                             config.max_speed, config.max_yaw_rate)
+        self._first_order = config.first_order_gains(world.dt)
         self._upstream = (config.mass, config.com_offset, config.yaw_inertia, config.gear,
                           config.force_limit, config.servo_gain, config.damping,
                           config.yaw_damping, world.dt, config.substeps)

@@ -52,6 +52,11 @@ ROBOT_GROUP = 1 << 1
 _ALL = 0xFFFF
 
 
+def _yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Return the heading of an upright body's orientation quaternion."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
 def category_group(category: int) -> int:
     """Return the collision group bit of LiDAR category ``category``."""
     if not 0 <= category < 13:
@@ -165,8 +170,7 @@ class PyBulletWorld:
         """Return (x, y, yaw) of a body (upright bodies: yaw from the quaternion)."""
         position, (qx, qy, qz, qw) = pybullet.getBasePositionAndOrientation(
             body, physicsClientId=self._id)
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        return position[0], position[1], yaw
+        return position[0], position[1], _yaw(qx, qy, qz, qw)
 
     def velocity(self, body: int) -> tuple[float, float, float]:
         """Return a body's planar world-frame velocity: vx, vy and the yaw rate."""
@@ -185,7 +189,7 @@ class PyBulletWorld:
                 body, physicsClientId=self._id)
             out[row, 0] = position[0]
             out[row, 1] = position[1]
-            out[row, 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+            out[row, 2] = _yaw(qx, qy, qz, qw)
 
     def velocities(self, bodies: Sequence[int], out: np.ndarray) -> None:
         """Write (vx, vy, yaw rate) of each body into the rows of ``out``."""

@@ -27,7 +27,6 @@ baselines' ``PositionInfo`` wrapper does. Reachable as
 vectorization_mode='vector_entry_point')`` for every id.
 """
 
-import math
 import time
 from typing import Any
 
@@ -37,16 +36,15 @@ from gymnasium.vector.utils import batch_space
 import numba
 import numpy as np
 
-from reff_sim.lidar import LIDAR_TYPES, natural_lidar, pseudo_lidar
-from reff_sim.point_env import FADE_MODES, GRAPH_LIDARS, MAX_EPISODE_STEPS, PointTaskEnv, \
-    SENSOR_SIZE
+from reff_sim.lidar import natural_lidar, pseudo_lidar
+from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
 from reff_sim.point_robot import (
-    first_order_velocity, PointRobotConfig, ROBOT_GROUP, ROBOT_MODELS, upstream_steps,
+    first_order_velocity, PointRobotConfig, ROBOT_GROUP, upstream_steps,
     write_sensor_batch)
 from reff_sim.pybullet_world import category_group, PyBulletWorld
-from reff_sim.task_rules import cost_names, RewardRule, step_costs
+from reff_sim.task_rules import cost_names, step_costs
 from reff_sim.tasks import (
-    FLOOR_DECELERATION, LAYOUT_MODES, MOVING_RADIUS, MOVING_RATE, sample_layout, scenery_boxes,
+    FLOOR_DECELERATION, MOVING_RADIUS, MOVING_RATE, sample_layout, scenery_boxes,
     task_spec)
 
 ENV_SPACING = 20.0
@@ -115,9 +113,6 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self.fade_steps = probe.fade_steps
         self.reward_rule = probe.reward_rule
         probe.close()
-        assert lidar_type in LIDAR_TYPES and fade_mode in FADE_MODES
-        assert robot_model in ROBOT_MODELS and graph_lidar in GRAPH_LIDARS
-        assert layout_mode in LAYOUT_MODES and isinstance(self.reward_rule, RewardRule)
         self.num_envs = num_envs
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -436,9 +431,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                            self._end_velocity, self._end_acceleration)
             self.world.set_velocities(self._robots, self._commanded)
             return
-        c = self.robot_config
-        gains = (1.0 - math.exp(-dt / c.speed_tau), 1.0 - math.exp(-dt / c.grip_tau),
-                 1.0 - math.exp(-dt / c.yaw_tau), c.max_speed, c.max_yaw_rate)
+        gains = self.robot_config.first_order_gains(dt)
         velocity = np.empty((self.num_envs, 3))
         self.world.velocities(self._robots, velocity)
         for env in range(self.num_envs):
