@@ -44,7 +44,7 @@ demo: $(RUNTIME_STAMP)
 demo-real: $(RUNTIME_STAMP)
 	@test -d $(REAL_SCANS)/ccny_scan_tools_demo_ros2 || \
 	  { echo "make demo-real: the real recording is missing at $(REAL_SCANS); set REAL_SCANS=..." >&2; exit 1; }
-	$(VENV)/bin/scan_trace $(REAL_SCANS)/ccny_scan_tools_demo_ros2 --every 20
+	$(VENV)/bin/reff_scan_trace $(REAL_SCANS)/ccny_scan_tools_demo_ros2 --every 20
 
 # Regenerates bags/sample_navigation1 (used by the tests and docs/bags.md).
 sample-bag: $(RUNTIME_STAMP)

@@ -33,7 +33,7 @@ from sensor_msgs.msg import LaserScan
 
 from reff_bags.bag_writer import BagWriter
 from reff_bags.qos_profiles import profile_to_dict
-from reff_reward import qos
+from reff_ros import qos
 
 TICKS = os.sysconf('SC_CLK_TCK')
 

@@ -26,8 +26,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
 
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time, time_to_ns, vicinity_to_scan
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, time_to_ns, vicinity_to_scan
 from reff_sim.point_env import PointTaskEnv
 
 
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     frames, categories, angle_min = recorded_frames(500)
     listed = '[' + ','.join(f"'{c}'" for c in categories) + ']'
     node_process = subprocess.Popen(
-        [sys.executable, '-m', 'reff_reward.reward_node', '--ros-args', '-p',
+        [sys.executable, '-m', 'reff_reward_ros.reward_node', '--ros-args', '-p',
          f'categories:={listed}', '-p', 'max_dist:=3.0', '-p', f'executor:={args.executor}'],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     rclpy.init()

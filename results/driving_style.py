@@ -16,6 +16,7 @@ import torch
 
 from reff_policy.checkpoint import load_checkpoint, trained_fade_mode, trained_robot_model
 from reff_sim.point_env import PointTaskEnv
+from reff_sim.tasks import split_task_name
 
 
 def drive(checkpoint: Path, task: str, level: int, episodes: int, seed: int) -> dict:
@@ -55,7 +56,7 @@ def main() -> None:
     parser.add_argument('--episodes', type=int, default=50)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    task, level = args.task[:-1], int(args.task[-1])
+    task, level = split_task_name(args.task)
     print(f'{args.task}: {args.episodes} new layouts (seeds 50000+), mean action; speed in m/s')
     print(f'{"run":<22} {"success %":>9} {"median steps":>12} {"speed":>6} {"throttle":>8} '
           f'{"|steer|":>7} {"goal seen %":>11}')

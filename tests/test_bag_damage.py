@@ -27,14 +27,14 @@ from std_msgs.msg import String
 import yaml
 
 from conftest import REPO
-from reff_bags import bag_evaluation, bag_info
+from reff_bags import bag_evaluation, bag_info, bag_metrics
+from reff_bags import scan_trace
 from reff_bags.bag_reader import BagReader
 from reff_bags.bag_recovery import main as recover_main
 from reff_bags.bag_writer import BagWriter
 from reff_bags.message_definitions import message_definition
 from reff_bags.qos_profiles import profile_to_dict
-from reff_reward import qos
-from reff_reward import scan_trace
+from reff_ros import qos
 
 STEPS = 830
 """Each step writes a scan, an IMU reading and a step record: 2490 messages in 30 chunks."""
@@ -221,18 +221,22 @@ def test_scan_trace_skips_the_damaged_chunk(intact, tmp_path, capsys, cut_last):
     folder, layout = intact
     bag, keep = damaged_copy(intact, tmp_path / 'run', 'flip', cut_last)
     lost = len(layout[MIDDLE][2])
-    # scan_trace reads a folder by its metadata.yaml, which a killed recorder leaves none of.
-    assert scan_trace.main([str(bag / 'run_0.mcap'), '--every', '1000']) == 1
-    captured = capsys.readouterr()
-    scans = sum(1 for m in keep if m[0] == '/scan/goal')
-    assert f'{scans} scans, 0 dropped' in captured.out
-    assert f'lost 1 chunk ({lost} messages) at offset {layout[MIDDLE][0]}: crc' in (
-        captured.err.lower())
-    if cut_last:
-        assert f'lost the rest of the file from byte {layout[-1][0]}' in captured.err
-        assert f'skipped 1 damaged chunk ({lost} or more messages lost)' in captured.err
-    else:
-        assert f'skipped 1 damaged chunk ({lost} messages lost)' in captured.err
+    # The folder, with its metadata.yaml or (a killed recording) without it, and its file.
+    for path in (bag, bag / 'run_0.mcap'):
+        assert scan_trace.main([str(path), '--every', '1000']) == 1
+        captured = capsys.readouterr()
+        scans = sum(1 for m in keep if m[0] == '/scan/goal')
+        assert f'{scans} scans, 0 dropped' in captured.out
+        assert (f'lost 1 chunk ({lost} messages) at offset {layout[MIDDLE][0]}: CRC mismatch'
+                in captured.err)
+        if cut_last:
+            assert (f'lost 1 chunk (messages unknown) at offset {layout[-1][0]}: the file is '
+                    'truncated inside it' in captured.err)
+            assert (f'read {len(keep)} messages, lost 2 chunks ({lost} messages, and an '
+                    'unknown number more); run reff_bag_recover on it' in captured.err)
+        else:
+            assert f'read {len(keep)} messages, lost 1 chunk ({lost} messages)' in captured.err
+        assert 'the trace covers every intact chunk' in captured.err
 
 
 def test_evaluation_uses_every_intact_chunk_and_reports_the_loss(tmp_path, capsys):
@@ -251,7 +255,7 @@ def test_evaluation_uses_every_intact_chunk_and_reports_the_loss(tmp_path, capsy
     document = json.loads((tmp_path / 'report' / 'report.json').read_text())
     assert document['lost_chunks'] == 1 and document['lost_messages'] == len(messages)
     # Steps after the damaged chunk are still evaluated: more than up to the damage.
-    intact_steps = bag_evaluation.evaluate_bag(SAMPLE_BAG)[0].overall['steps']
+    intact_steps = bag_metrics.evaluate_bag(SAMPLE_BAG)[0].overall['steps']
     lost_steps = sum(1 for topic, _, _ in messages if topic.endswith('reff/step'))
     assert document['overall']['steps'] == intact_steps - lost_steps
 

@@ -11,7 +11,8 @@ from rosbags.typesys import get_typestore, Stores
 
 from conftest import REPO
 from reff_bags import bag_evaluation
-from reff_bags.bag_evaluation import bands, evaluate_bag, write_report
+from reff_bags.bag_metrics import bands, evaluate_bag
+from reff_bags.bag_report import write_report
 
 SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'
 

@@ -21,7 +21,7 @@ from reff_bags.message_definitions import message_definition, SEPARATOR, type_ha
 from reff_bags.qos_profiles import (
     dict_to_profile, profile_to_dict, subscription_profile)
 from reff_bags.rosbag2_metadata import parse_qos_yaml
-from reff_reward import qos
+from reff_ros import qos
 
 RANGES = [1.0, math.inf, -math.inf, math.nan, 0.25]
 

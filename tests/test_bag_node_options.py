@@ -27,8 +27,8 @@ from reff_bags.bag_recovery import recover
 from reff_bags.bag_writer import BagWriter
 from reff_bags.qos_profiles import profile_to_dict
 from reff_bags.recorder_node import RecorderNode
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time
 from ros_helpers import finish, fresh_domain, Probe, ros_context, spin_until
 
 STRINGS = ['/test/keep', '/test/skip/one', '/other', '/scan/front', '/reff/graph']

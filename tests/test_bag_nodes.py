@@ -22,8 +22,8 @@ from std_msgs.msg import String
 from conftest import REPO
 from reff_bags.bag_reader import BagReader, MessageDecoder
 from reff_bags.bag_recovery import recover_bag
-from reff_reward import qos
-from reff_reward.reward_node import RewardNode
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'

@@ -28,8 +28,8 @@ from reff_bags.bag_reader import BagReader, MessageDecoder
 from reff_bags.bag_recovery import main as recover_main
 from reff_bags.bag_writer import BagWriter
 from reff_bags.qos_profiles import profile_to_dict
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time
 from ros_helpers import finish, fresh_domain, ros_context, spin_until
 
 BIN = Path(sys.executable).parent

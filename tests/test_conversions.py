@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import LaserScan
 
-from reff_reward.conversions import (
-    array_vector3, ns_to_time, point_polar, scan_problem, scan_ranges, time_to_ns,
-    vector3_array, vicinity_to_scan)
 from reff_reward.scan_model import scan_to_vicinity
+from reff_ros.conversions import (
+    array_vector3, ns_to_time, point_polar, scan_problem, scan_ranges, time_to_ns, vector3_array,
+    vicinity_to_scan)
 
 
 def test_time_round_trip():

@@ -14,16 +14,17 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
 from conftest import REPO
-from reff_bags.bag_evaluation import evaluate_bag
+from reff_bags.bag_metrics import evaluate_bag
 from reff_bags.bag_reader import BagError
 from reff_bags.bag_writer import BagWriter
-from reff_policy.demo import evaluate_and_draw
+from reff_bringup.demo import evaluate_and_draw, main, SHIPPED_CHECKPOINTS
+from reff_policy.checkpoint import load_checkpoint
 from ros_helpers import fresh_domain
 
 
 def run_demo(*options: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, '-m', 'reff_policy.demo', *options], cwd=REPO, capture_output=True,
+        [sys.executable, '-m', 'reff_bringup.demo', *options], cwd=REPO, capture_output=True,
         text=True, timeout=300,
         env=dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(fresh_domain())))
 
@@ -149,3 +150,22 @@ def test_a_bag_the_recorder_heard_nothing_in_gives_a_report_of_no_episodes(tmp_p
     # The bag evaluator itself still calls such a bag what it is.
     with pytest.raises(BagError, match='neither reff/step records nor a LaserScan topic'):
         evaluate_bag(bag)
+
+
+def test_each_shipped_checkpoint_is_a_reff_policy_of_its_task():
+    assert {'navigation1', 'fading1'} <= SHIPPED_CHECKPOINTS.keys()
+    for name, path in SHIPPED_CHECKPOINTS.items():
+        _, layout, extra = load_checkpoint(REPO / path)
+        config = json.loads(extra['config'])
+        assert (layout.name, config['method']) == (name, 'reff'), path
+        assert (REPO / path).with_name('metrics.csv').is_file()
+
+
+@pytest.mark.parametrize('options, message', [
+    (('--task', 'building', '--level', '2'), 'no shipped checkpoint for building2'),
+    (('--task', 'fading', '--checkpoint', str(SHIPPED_CHECKPOINTS['navigation1'])),
+     'was trained on navigation1, not fading1'),
+])
+def test_the_demo_refuses_a_task_it_has_no_policy_for(options, message, capsys):
+    assert main(list(options)) == 2
+    assert message in capsys.readouterr().err

@@ -27,12 +27,13 @@ from visualization_msgs.msg import MarkerArray
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
 from reff_policy.policy_node import PolicyNode
-from reff_reward import qos, reward_node
-from reff_reward.conversions import ns_to_time, scan_ranges, vicinity_to_scan
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
-from reff_reward.reward_node import RewardNode
 from reff_reward.scan_model import scan_to_vicinity
+from reff_reward_ros import reward_node
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos, stamp_groups
+from reff_ros.conversions import ns_to_time, scan_ranges, vicinity_to_scan
 from ros_helpers import Probe, ros_context, spin_until
 
 SECOND = 1_000_000_000
@@ -110,6 +111,7 @@ class Bench:
 def clock(monkeypatch) -> FakeTime:
     fake = FakeTime()
     monkeypatch.setattr(reward_node, 'time', fake)
+    monkeypatch.setattr(stamp_groups, 'time', fake)  # where the node's groups keep arrivals
     return fake
 
 
@@ -119,9 +121,9 @@ def built(monkeypatch) -> list:
     made = []
     build = reward_node.graph_markers
 
-    def counting(graph, header):
+    def counting(positions, categories, edges, header):
         made.append(header.stamp)
-        return build(graph, header)
+        return build(positions, categories, edges, header)
 
     monkeypatch.setattr(reward_node, 'graph_markers', counting)
     return made
@@ -182,9 +184,9 @@ def test_an_incomplete_set_waits_sync_timeout_then_is_dropped_and_counted(clock)
         bench.send(first, 0)
         clock.now += 0.29
         reward._prune_callback()
-        assert reward.counts['dropped'] == 0 and len(reward._pending) == 1
+        assert reward.counts['dropped'] == 0 and len(reward._groups) == 1
         bench.send(second, 1)
-        assert reward.counts['processed'] == 1 and not reward._pending
+        assert reward.counts['processed'] == 1 and not reward._groups
         # The next set's goal scan never comes: past 0.3 s the set is dropped and counted.
         first, second = scans_of(vicinities(), 11 * SECOND)
         bench.send(first, 0)
@@ -197,7 +199,7 @@ def test_an_incomplete_set_waits_sync_timeout_then_is_dropped_and_counted(clock)
         assert reward.counts['processed'] == 1
         clock.now += 0.31
         reward._prune_callback()
-        assert reward.counts['dropped'] == 2 and not reward._pending
+        assert reward.counts['dropped'] == 2 and not reward._groups
         # /diagnostics says so, reason and count, with every other count.
         assert spin_until(bench.executor, lambda: bench.reported().get('dropped') == '2', 3.0)
         report = bench.reported()
@@ -258,7 +260,7 @@ MAX_SPEED, MAX_YAW_RATE = 1.5, 3.0
 def wide_checkpoint(tmp_path):
     """Return a random policy with a wide Gaussian (std e): a sample is far from its mean."""
     torch.manual_seed(4)
-    layout = ObservationLayout('navigation1', POLICY_CATEGORIES, 32)
+    layout = ObservationLayout.of_task('navigation1', POLICY_CATEGORIES, 32)
     model = ActorCritic(layout.size)
     with torch.no_grad():
         model.log_std.fill_(1.0)
@@ -372,7 +374,7 @@ class RunsCode:
 
 def test_a_checkpoint_holding_a_pickled_object_is_refused_and_runs_nothing(tmp_path):
     marker = tmp_path / 'pwned'
-    layout = ObservationLayout('navigation1', POLICY_CATEGORIES, 32)
+    layout = ObservationLayout.of_task('navigation1', POLICY_CATEGORIES, 32)
     good = tmp_path / 'good.pt'
     save_checkpoint(good, ActorCritic(layout.size), layout)
     payload = torch.load(good, weights_only=True)

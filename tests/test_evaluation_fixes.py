@@ -87,7 +87,7 @@ def test_keep_rows_up_to_leaves_a_file_without_later_rows_alone(tmp_path):
 
 # ------------------------------------------------------------------ random-policy column
 def checkpoint(path, config):
-    layout = ObservationLayout('fading0', ('goal',), 32)
+    layout = ObservationLayout.of_task('fading0', ('goal',), 32)
     torch.manual_seed(0)
     save_checkpoint(path, ActorCritic(layout.size, 2, hidden=16), layout,
                     {'config': json.dumps(config)} if config is not None else {})

@@ -14,11 +14,11 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time, scan_problem
-from reff_reward.reward_node import RewardNode
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, scan_problem
 from ros_helpers import Probe, ros_context, spin_until
 
 SECOND = 1_000_000_000

@@ -3,7 +3,7 @@
 The soak and chaos runs start ``reff_stack --lockstep`` (three node processes over DDS)
 with one fixed random policy, on a domain of their own, and listen to its step
 records, commands and diagnostics from this process. ``REFF_SOAK_STEPS`` sets the
-soak's length (the default suite runs a short one; the issue's figure is 20,000).
+soak's length (the default suite runs a short one; docs/lockstep.md reports 20,000).
 """
 
 import json
@@ -26,11 +26,12 @@ from sensor_msgs.msg import Imu, LaserScan, MagneticField
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import ObservationLayout, save_checkpoint
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time, read_record, time_to_ns
-from reff_reward.lockstep import (
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, time_to_ns
+from reff_ros.lockstep import (
     check_tick, CommandGate, in_session, new_session, ObservationGate, session_name,
     session_tag, TAG_MODULUS)
+from reff_ros.step_record import read_record
 from reff_sim.point_env import PointTaskEnv
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
@@ -205,8 +206,8 @@ def fixed_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp('policy') / 'random.pt'
     # Trained, it says, with the default robot and layouts: the stack runs the simulator with
     # them, and the in-process replay uses the same defaults.
-    save_checkpoint(path, ActorCritic(ObservationLayout('navigation1', CATEGORIES, 32).size),
-                    ObservationLayout('navigation1', CATEGORIES, 32),
+    layout = ObservationLayout.of_task('navigation1', CATEGORIES, 32)
+    save_checkpoint(path, ActorCritic(layout.size), layout,
                     {'config': json.dumps({'robot_model': 'upstream', 'fade_mode': 'render',
                                            'layout_mode': 'upstream'})})
     return path
@@ -370,7 +371,7 @@ def test_a_lost_command_does_not_hang_the_run(fixed_policy):
     from rclpy.parameter import Parameter
 
     from reff_policy.policy_node import PolicyNode
-    from reff_reward.reward_node import RewardNode
+    from reff_reward_ros.reward_node import RewardNode
     from reff_sim.sim_node import SimNode
 
     with ros_context() as context:
@@ -435,7 +436,7 @@ def test_malformed_records_and_a_restarted_sim_of_the_same_name_are_refused(fixe
     from rclpy.parameter import Parameter
 
     from reff_policy.policy_node import PolicyNode
-    from reff_reward.reward_node import RewardNode
+    from reff_reward_ros.reward_node import RewardNode
     from reff_sim.sim_node import SimNode
 
     with ros_context() as context:

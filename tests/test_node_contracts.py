@@ -23,13 +23,14 @@ import torch
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
 from reff_policy.policy_node import PolicyNode
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time, read_record, scan_ranges, vicinity_to_scan
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
 from reff_reward.intrinsic_reward import RewardWeights
-from reff_reward.reward_node import RewardNode
 from reff_reward.scan_model import scan_to_vicinity
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, scan_ranges, vicinity_to_scan
+from reff_ros.step_record import read_record, STEP_FIELDS
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.point_robot import PointRobotConfig
 from reff_sim.sim_node import SimNode
@@ -185,7 +186,7 @@ def test_reward_node_publishes_r_total_with_the_runtime_alpha():
 # ---------------------------------------------------------------- policy_node
 
 POLICY_CATEGORIES = ('buttons', 'goal', 'hazards', 'gremlins')
-LAYOUT = ObservationLayout('navigation1', POLICY_CATEGORIES, 32)
+LAYOUT = ObservationLayout.of_task('navigation1', POLICY_CATEGORIES, 32)
 ACTION = (0.3, -0.7)
 ROBOT = PointRobotConfig()
 
@@ -308,6 +309,7 @@ def test_policy_node_commands_throttle_and_steering_and_the_sim_moves_by_them(
     assert answered == stamps
     assert twists == [(throttle * ROBOT.max_speed, steering * ROBOT.max_yaw_rate)] * steps
     assert [r['step'] for r in seen] == list(range(steps + 1))
+    assert [tuple(r) for r in seen] == [STEP_FIELDS] * (steps + 1)
     assert [(r['throttle'], r['steering']) for r in seen[1:]] == [(throttle, steering)] * steps
     # The simulator moved as the env does under (0.3, -0.7), not under the swapped action.
     poses = {}
@@ -327,7 +329,7 @@ def test_policy_node_commands_throttle_and_steering_and_the_sim_moves_by_them(
 
 
 def test_a_node_spins_on_the_executor_its_parameter_names_and_refuses_a_bad_one():
-    from reff_reward.discovery import make_executor
+    from reff_ros.node_runner import make_executor
 
     with ros_context() as context:
         plain = Node('plain_executor', context=context)

@@ -15,12 +15,13 @@ from std_msgs.msg import Float64
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import ObservationLayout, save_checkpoint
 from reff_policy.policy_node import PolicyNode
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time, read_record, scan_ranges, vicinity_to_scan
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
-from reff_reward.reward_node import RewardNode
 from reff_reward.scan_model import scan_to_vicinity
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, scan_ranges, vicinity_to_scan
+from reff_ros.step_record import read_record
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.sim_node import SimNode
 from ros_helpers import Probe, ros_context, spin_until
@@ -240,7 +241,7 @@ def test_bad_parameters_fail_at_start_with_a_clear_error():
 
 @pytest.fixture
 def random_checkpoint(tmp_path):
-    layout = ObservationLayout('navigation1', tuple(CATEGORIES), 32)
+    layout = ObservationLayout.of_task('navigation1', tuple(CATEGORIES), 32)
     path = tmp_path / 'policy.pt'
     save_checkpoint(path, ActorCritic(layout.size), layout)
     return path

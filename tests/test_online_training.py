@@ -18,13 +18,14 @@ from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_chec
 from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
 from reff_policy.policy_node import PolicyNode
-from reff_reward import qos
-from reff_reward.conversions import read_record, time_to_ns
+from reff_ros import qos
+from reff_ros.conversions import time_to_ns
+from reff_ros.step_record import read_record
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.sim_node import SimNode
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
-LAYOUT = ObservationLayout('navigation0', ('buttons', 'goal'), 32)
+LAYOUT = ObservationLayout.of_task('navigation0', ('buttons', 'goal'), 32)
 
 
 def test_online_learner_updates_every_rollout_and_bootstraps_truncations(tmp_path):
@@ -64,7 +65,8 @@ def test_online_learner_updates_every_rollout_and_bootstraps_truncations(tmp_pat
 def test_run_mode_sends_no_command_for_an_episode_end(tmp_path):
     """Each non-final observation gets one command; the sim resets without one."""
     checkpoint = tmp_path / 'random.pt'
-    layout = ObservationLayout('navigation1', ('buttons', 'goal', 'hazards', 'gremlins'), 32)
+    layout = ObservationLayout.of_task('navigation1', ('buttons', 'goal', 'hazards', 'gremlins'),
+                                       32)
     save_checkpoint(checkpoint, ActorCritic(layout.size), layout)
     with ros_context() as context:
         sim = SimNode(context=context, parameter_overrides=[
@@ -108,7 +110,7 @@ def test_run_mode_sends_no_command_for_an_episode_end(tmp_path):
 def test_a_short_online_run_over_topics_writes_a_checkpoint_run_mode_loads(tmp_path):
     output = tmp_path / 'online' / 'policy.pt'
     result = subprocess.run(
-        [sys.executable, '-m', 'reff_policy.stack', '--lockstep', '--train', '--total-steps',
+        [sys.executable, '-m', 'reff_bringup.stack', '--lockstep', '--train', '--total-steps',
          '200', '--rollout-steps', '100', '--max-episode-steps', '60', '--output',
          str(output)],
         capture_output=True, text=True, timeout=300,
@@ -118,7 +120,7 @@ def test_a_short_online_run_over_topics_writes_a_checkpoint_run_mode_loads(tmp_p
     assert 'stopped sim_node (0), reward_node (0), policy_node (0)' in result.stdout
     model, layout, extra = load_checkpoint(Path(output))
     assert extra['update'] == 2 and extra['global_step'] == 200 and extra['trained_online']
-    assert layout.task == 'navigation1'
+    assert (layout.task, layout.level, layout.name) == ('navigation', 1, 'navigation1')
     with ros_context() as context:
         node = PolicyNode(context=context, parameter_overrides=[
             Parameter('checkpoint', value=str(output))])

@@ -77,7 +77,7 @@ def test_network_shapes_follow_table_2():
 
 
 def test_checkpoint_round_trip_and_refusals(tmp_path):
-    layout = ObservationLayout('fading1', ('goal', 'hazards', 'vases'), 32)
+    layout = ObservationLayout.of_task('fading1', ('goal', 'hazards', 'vases'), 32)
     model = ActorCritic(layout.size)
     save_checkpoint(tmp_path / 'p.pt', model, layout, {'note': 'x'})
     loaded, loaded_layout, extra = load_checkpoint(tmp_path / 'p.pt')
@@ -89,6 +89,23 @@ def test_checkpoint_round_trip_and_refusals(tmp_path):
         load_checkpoint(tmp_path / 'other.pt')
     with pytest.raises(ValueError, match='no checkpoint'):
         load_checkpoint(tmp_path / 'missing.pt')
+
+
+def test_the_layout_carries_task_and_level_and_old_checkpoints_still_load(tmp_path):
+    layout = ObservationLayout.of_task('building2', ('goal',), 32)
+    assert (layout.task, layout.level, layout.name) == ('building', 2, 'building2')
+    with pytest.raises(ValueError, match='not a task name'):
+        ObservationLayout.of_task('building3', ('goal',), 32)
+    # A checkpoint written before the level was a field named the task with it.
+    save_checkpoint(tmp_path / 'old.pt', ActorCritic(layout.size), layout)
+    payload = torch.load(tmp_path / 'old.pt', weights_only=True)
+    payload['layout'] = {'task': 'building2', 'categories': ['goal'], 'num_bins': 32,
+                         'sensor_size': 12}
+    torch.save(payload, tmp_path / 'old.pt')
+    assert load_checkpoint(tmp_path / 'old.pt')[1] == layout
+    gym = ObservationLayout('Pendulum-v1', (), 0, sensor_size=3)
+    save_checkpoint(tmp_path / 'gym.pt', ActorCritic(gym.size, 1), gym)
+    assert load_checkpoint(tmp_path / 'gym.pt')[1] == gym and gym.name == 'Pendulum-v1'
 
 
 def tiny(tmp_path, method, seed=3, **changes):

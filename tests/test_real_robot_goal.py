@@ -21,13 +21,13 @@ from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
 from conftest import REPO
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time, odometry_pose
 from reff_reward.goal_frames import (
     frame_name, Goal, goal_in_scan_frame, GoalFrames, Pose2D, PoseHistory, wrap_angle,
     yaw_from_quaternion)
-from reff_reward.reward_node import RewardNode
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, odometry_pose
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 BEAMS = 360
@@ -351,7 +351,7 @@ def reward_node_command() -> str:
     executable = Path(sys.executable).parent / 'reward_node'
     if executable.is_file():
         return str(executable)
-    return f'{sys.executable} -m reff_reward.reward_node'
+    return f'{sys.executable} -m reff_reward_ros.reward_node'
 
 
 def run_until_listening(script: str, timeout: float = 120.0) -> tuple[int, str]:
@@ -391,8 +391,8 @@ def run_until_listening(script: str, timeout: float = 120.0) -> tuple[int, str]:
 ])
 def test_the_documented_real_robot_commands_run_as_printed(marker, banner):
     block = documented_block(marker)
-    assert block.count('ros2 run reff_reward reward_node') == 1, block
-    script = block.replace('ros2 run reff_reward reward_node', reward_node_command())
+    assert block.count('ros2 run reff_reward_ros reward_node') == 1, block
+    script = block.replace('ros2 run reff_reward_ros reward_node', reward_node_command())
     code, output = run_until_listening(script)
     assert code == 0, output
     assert banner in output, output

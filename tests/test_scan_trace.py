@@ -4,9 +4,9 @@ import math
 from pathlib import Path
 
 from mcap_ros2.writer import Writer
-import pytest
 
-from reff_reward.scan_trace import main, mcap_files, read_scans
+from reff_bags.bag_reader import BagReader
+from reff_bags.scan_trace import main, read_scans
 
 LASER_SCAN_MSG = """std_msgs/Header header
 float32 angle_min
@@ -59,7 +59,7 @@ def test_trace_of_a_written_bag(tmp_path, capsys):
     bag = tmp_path / 'scans.mcap'
     wall = [2.0] * 10 + [math.inf] * 5 + [0.0] * 2 + [math.nan] + [3.0] * 3
     write_scans(bag, [wall, [1.5] * 10 + wall[10:]])
-    scans = [scan for _, scan in read_scans(bag)]
+    scans = [scan for _, scan in read_scans(BagReader(bag))]
     assert len(scans) == 2 and scans[0].ranges.size == 21
     assert main([str(bag), '--every', '1', '--goal', '1.0', '0.5']) == 0
     out = capsys.readouterr().out
@@ -80,11 +80,16 @@ def test_a_scan_of_other_geometry_is_dropped_with_a_diagnostic(tmp_path, capsys)
 
 
 def test_bad_paths_give_clear_errors(tmp_path, capsys):
+    assert main([str(tmp_path / 'nothing')]) == 2
+    assert 'no bag at' in capsys.readouterr().err
     assert main([str(tmp_path)]) == 2
-    assert 'neither an .mcap file nor a bag folder' in capsys.readouterr().err
-    with pytest.raises(ValueError, match='relative_file_paths'):
-        (tmp_path / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
-        mcap_files(tmp_path)
+    assert 'holds neither metadata.yaml nor an .mcap file' in capsys.readouterr().err
+    (tmp_path / 'scans.bag').write_bytes(b'#ROSBAG V2.0\n')
+    assert main([str(tmp_path / 'scans.bag')]) == 2
+    assert 'is not an .mcap file' in capsys.readouterr().err
+    (tmp_path / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
+    assert main([str(tmp_path)]) == 2
+    assert 'is not rosbag2 metadata' in capsys.readouterr().err
 
 
 def test_real_hokuyo_recording(real_scans, capsys):

@@ -20,9 +20,10 @@ from sensor_msgs.msg import Imu, LaserScan, MagneticField
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from reff_reward import qos
-from reff_reward.conversions import read_record, time_to_ns
-from reff_reward.lockstep import session_name, session_tag
+from reff_ros import qos
+from reff_ros.conversions import time_to_ns
+from reff_ros.lockstep import session_name, session_tag
+from reff_ros.step_record import read_record
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.point_robot import PointRobotConfig
 from reff_sim.sim_node import SimNode

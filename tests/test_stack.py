@@ -20,10 +20,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
 
-from reff_reward import qos
-from reff_reward.conversions import read_record
-from reff_reward.lockstep import in_session
-from reff_reward.reward_node import RewardNode
+from reff_reward_ros.reward_node import RewardNode
+from reff_ros import qos
+from reff_ros.lockstep import in_session
+from reff_ros.step_record import read_record
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 BIN = Path(sys.executable).parent
@@ -221,11 +221,11 @@ def test_the_simulator_runs_the_robot_and_fade_a_checkpoint_was_trained_with(tmp
     import argparse
     import json
 
+    from reff_bringup.stack import node_commands
     from reff_policy.actor_critic import ActorCritic
     from reff_policy.checkpoint import ObservationLayout, save_checkpoint
-    from reff_policy.stack import node_commands
 
-    layout = ObservationLayout('fading1', ('goal', 'hazards', 'vases'), 32)
+    layout = ObservationLayout.of_task('fading1', ('goal', 'hazards', 'vases'), 32)
     args = argparse.Namespace(task='fading', level=1, seed=0, rate=50.0, lockstep=True,
                               max_episode_steps=None)
 

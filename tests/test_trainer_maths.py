@@ -18,16 +18,16 @@ import pytest
 from rclpy.serialization import serialize_message
 import torch
 
-from reff_bags.bag_evaluation import evaluate_bag
+from reff_bags.bag_metrics import evaluate_bag
 from reff_bags.bag_writer import BagWriter
 from reff_bags.qos_profiles import profile_to_dict
 from reff_policy.config import TrainConfig
 from reff_policy.train import Trainer
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import build_graph, build_graph_batch, GraphConfig
 from reff_reward.scan_model import pseudo_lidar_bearings
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time
 from reff_sim.point_env import PointTaskEnv
 
 # ---------------------------------------------------------------- the trainer's GAE

@@ -13,7 +13,8 @@ import pytest
 from conftest import REPO
 from ros_helpers import fresh_domain
 
-PACKAGES = ['reff_bags', 'reff_policy', 'reff_reward', 'reff_sim']
+PACKAGES = ['reff_bags', 'reff_bringup', 'reff_policy', 'reff_reward', 'reff_reward_ros',
+            'reff_ros', 'reff_sim']
 SOURCE = REPO / 'ros_ws' / 'src'
 
 
@@ -51,27 +52,36 @@ def test_colcon_installs_every_package(colcon_install):
         assert (marker / package).is_file()
 
 
+def test_colcon_installs_the_launch_file_and_the_parameter_files(colcon_install):
+    # Where `ros2 launch reff_bringup reff_stack.launch.py` and $(find-pkg-share) look.
+    share = colcon_install / 'reff_bringup' / 'share' / 'reff_bringup'
+    assert (share / 'launch' / 'reff_stack.launch.py').is_file()
+    assert {p.name for p in (share / 'params').glob('*.yaml')} == {'real_robot.yaml', 'sim.yaml'}
+
+
 def test_installed_executable_is_where_ros2_run_looks(colcon_install):
     from ament_index_python.packages import get_package_prefix
 
-    site = next((colcon_install / 'reff_reward' / 'lib').glob('python3*/site-packages'))
-    env = dict(os.environ, AMENT_PREFIX_PATH=str(colcon_install / 'reff_reward'),
-               PYTHONPATH=str(site))
+    sites = [next((colcon_install / p / 'lib').glob('python3*/site-packages'))
+             for p in ('reff_bags', 'reff_reward')]
+    site = sites[1]
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(colcon_install / 'reff_bags'),
+               PYTHONPATH=os.pathsep.join(str(s) for s in sites))
     old = os.environ.get('AMENT_PREFIX_PATH')
     os.environ['AMENT_PREFIX_PATH'] = env['AMENT_PREFIX_PATH']
     try:
-        prefix = Path(get_package_prefix('reff_reward'))
+        prefix = Path(get_package_prefix('reff_bags'))
     finally:
         if old is None:
             del os.environ['AMENT_PREFIX_PATH']
         else:
             os.environ['AMENT_PREFIX_PATH'] = old
-    executable = prefix / 'lib' / 'reff_reward' / 'scan_trace'
+    executable = prefix / 'lib' / 'reff_bags' / 'reff_scan_trace'
     assert os.access(executable, os.X_OK)
     result = subprocess.run([str(executable), '--help'], env=env, capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 0, result.stderr
-    assert 'usage: scan_trace' in result.stdout
+    assert 'usage: reff_scan_trace' in result.stdout
     where = subprocess.run(
         [sys.executable, '-c', 'import reff_reward; print(reff_reward.__file__)'],
         env=env, capture_output=True, text=True, timeout=60)
@@ -88,7 +98,7 @@ def installed_env(install: Path) -> dict[str, str]:
 
 @pytest.mark.parametrize('package, executable, banner', [
     ('reff_sim', 'sim_node', 'navigation1 seed 0'),
-    ('reff_reward', 'reward_node', 'listening on scan/'),
+    ('reff_reward_ros', 'reward_node', 'listening on scan/'),
     ('reff_bags', 'recorder_node', "recording the stack's topics"),
 ])
 def test_installed_nodes_start_and_stop_cleanly(colcon_install, package, executable, banner):
@@ -112,7 +122,7 @@ def test_installed_nodes_start_and_stop_cleanly(colcon_install, package, executa
 
 
 def test_installed_stack_runs_and_stops(colcon_install):
-    path = colcon_install / 'reff_policy' / 'lib' / 'reff_policy' / 'reff_stack'
+    path = colcon_install / 'reff_bringup' / 'lib' / 'reff_bringup' / 'reff_stack'
     result = subprocess.run([str(path), '--duration', '8'], env=installed_env(colcon_install),
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

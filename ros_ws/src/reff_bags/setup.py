@@ -28,6 +28,7 @@ setup(
             'reff_bag_info = reff_bags.bag_info:main',
             'reff_bag_recover = reff_bags.bag_recovery:main',
             'reff_bag_evaluate = reff_bags.bag_evaluation:main',
+            'reff_scan_trace = reff_bags.scan_trace:main',
         ],
     },
 )

@@ -7,6 +7,7 @@
   <maintainer email="dev@reff.invalid">reff developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>reff_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -14,7 +15,6 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>reff_reward</exec_depend>
   <exec_depend>reff_sim</exec_depend>
-  <exec_depend>reff_bags</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
 

@@ -23,11 +23,9 @@ setup(
     entry_points={
         'console_scripts': [
             'policy_node = reff_policy.policy_node:main',
-            'reff_stack = reff_policy.stack:main',
             'reff_train = reff_policy.train:main',
             'reff_evaluate = reff_policy.evaluate:main',
             'reff_benchmark = reff_policy.benchmark:main',
-            'reff_demo = reff_policy.demo:main',
         ],
     },
 )

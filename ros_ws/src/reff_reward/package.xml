@@ -3,21 +3,13 @@
 <package format="3">
   <name>reff_reward</name>
   <version>0.1.0</version>
-  <description>Effective-resistance intrinsic reward: LiDAR graph, R_eff, r_int and kappa, and tools that run it on recorded scans.</description>
+  <description>Effective-resistance intrinsic reward: LiDAR graph, R_eff, r_int and kappa, free of ROS.</description>
   <maintainer email="dev@reff.invalid">reff developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <exec_depend>python3-mcap</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -21,10 +21,4 @@ setup(
         'Effective-resistance intrinsic reward: LiDAR graph, R_eff, r_int and kappa,'
         ' free of ROS.'),
     license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-            'scan_trace = reff_reward.scan_trace:main',
-            'reward_node = reff_reward.reward_node:main',
-        ],
-    },
 )

@@ -7,6 +7,7 @@
   <maintainer email="dev@reff.invalid">reff developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>reff_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>

@@ -36,9 +36,9 @@ from reff_bags.bag_reader import BagReader
 from reff_bags.mcap_scan import summarise
 from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import playback_profile
-from reff_reward import qos
-from reff_reward.conversions import ns_to_time
-from reff_reward.discovery import run_node
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time
+from reff_ros.node_runner import run_node
 
 CLOCK_TOPIC = '/clock'
 

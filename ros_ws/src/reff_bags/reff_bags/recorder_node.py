@@ -36,8 +36,8 @@ from rclpy.parameter import Parameter
 from reff_bags.bag_writer import BagWriter
 from reff_bags.message_definitions import message_class
 from reff_bags.qos_profiles import profile_to_dict, subscription_profile
-from reff_reward import qos
-from reff_reward.discovery import make_executor, run_node
+from reff_ros import qos
+from reff_ros.node_runner import make_executor, run_node
 
 DRAIN_LIMIT = 1000
 """Messages of one topic taken per callback at most (then the executor runs the timers)."""

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from reff_bags.bag_evaluation import StepTrace
 from reff_bags.bag_reader import BagReader, MessageDecoder
-from reff_reward.conversions import time_to_ns
+from reff_bags.bag_traces import StepTrace
 from reff_reward.scan_set_reward import ScanSetReward, ScanSetSettings
+from reff_ros.conversions import time_to_ns
 
 WORLD_TOPIC = 'reff/world'
 CATEGORY_COLOURS = {

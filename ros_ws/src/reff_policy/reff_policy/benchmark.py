@@ -8,7 +8,8 @@ torch thread, or with ``--backend ray`` as Ray Tune trials (:mod:`reff_policy.ra
 Each task is then evaluated by ``reff_evaluate``'s protocol and the report
 ``<output>/report.md`` gathers the tables and figures: learning curves (training success
 rate and return against steps, mean and min-max over seeds), success bars and timestep
-box plots.
+box plots, and a section per task that sets our figures beside the paper's own
+(:mod:`reff_policy.paper_figures`).
 """
 
 import argparse
@@ -27,6 +28,8 @@ import numpy as np
 from reff_policy.evaluate import (
     evaluate_checkpoint, figures, loss_plateau, markdown_table, random_policy_key,
     random_policy_visibility, summarise)
+from reff_policy.paper_figures import notes_of, paper_figure, PaperFigure, PLOT_ONLY
+from reff_sim.tasks import split_task_name
 
 
 def run_folder(runs: Path, task: str, method: str, seed: int) -> Path:
@@ -46,7 +49,8 @@ def finished(folder: Path, total_steps: int) -> bool:
 
 def train_arguments(task: str, method: str, seed: int, args: argparse.Namespace) -> list[str]:
     """Return the reff_train arguments of one run of the grid (either backend's)."""
-    return ['--task', task[:-1], '--level', task[-1], '--method', method, '--seed', str(seed),
+    family, level = split_task_name(task)
+    return ['--task', family, '--level', str(level), '--method', method, '--seed', str(seed),
             '--total-steps', str(args.total_steps), '--output', str(args.runs.resolve())
             ] + args.train_args.split()
 
@@ -157,16 +161,12 @@ def per_seed_table(results: dict[str, dict]) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def runtime_table(task: str, methods: list[str], seeds: dict[str, list[int]],
-                  runs: Path) -> str:
-    """Return each method's wall seconds per training iteration, from its runs' metrics.
+def runtime_medians(task: str, methods: list[str], seeds: dict[str, list[int]],
+                    runs: Path) -> dict[str, tuple[float, float]]:
+    """Return each method's median wall seconds per training iteration and in its module.
 
-    The median over iterations (the first left out) and seeds; the module column
-    is the part spent in the method's own reward and networks (``bonus_seconds``).
-    Runs trained at different times on a shared machine compare only roughly;
-    ``bench/bench_baselines.py`` measures them side by side.
+    The median over iterations (the first left out) and seeds, from the runs' metrics.
     """
-    lines = ['| method | s per iteration | in its module | / ppo |', '|---|---|---|---|']
     medians = {}
     for method in methods:
         seconds, module = [], []
@@ -176,9 +176,201 @@ def runtime_table(task: str, methods: list[str], seeds: dict[str, list[int]],
             seconds.append(np.median([float(r['seconds_per_update']) for r in rows]))
             module.append(np.median([float(r.get('bonus_seconds') or 0.0) for r in rows]))
         medians[method] = (float(np.median(seconds)), float(np.median(module)))
+    return medians
+
+
+def runtime_ratios(medians: dict[str, tuple[float, float]]) -> dict[str, float | None]:
+    """Return each method's seconds per iteration over ppo's (None without a ppo run)."""
+    if 'ppo' not in medians:
+        return dict.fromkeys(medians)
+    return {method: seconds / medians['ppo'][0] for method, (seconds, _) in medians.items()}
+
+
+def runtime_table(task: str, methods: list[str], seeds: dict[str, list[int]],
+                  runs: Path, medians: dict[str, tuple[float, float]] | None = None) -> str:
+    """Return each method's wall seconds per training iteration, from its runs' metrics.
+
+    The median over iterations (the first left out) and seeds; the module column
+    is the part spent in the method's own reward and networks (``bonus_seconds``).
+    Runs trained at different times on a shared machine compare only roughly;
+    ``bench/bench_baselines.py`` measures them side by side. ``medians``: those of
+    :func:`runtime_medians`, when the caller has them.
+    """
+    if medians is None:
+        medians = runtime_medians(task, methods, seeds, runs)
+    lines = ['| method | s per iteration | in its module | / ppo |', '|---|---|---|---|']
+    ratios = runtime_ratios(medians)
     for method, (seconds, module) in medians.items():
-        ratio = f'{seconds / medians["ppo"][0]:.2f}x' if 'ppo' in medians else '-'
+        ratio = '-' if ratios[method] is None else f'{ratios[method]:.2f}x'
         lines.append(f'| {method} | {seconds:.1f} | {module:.2f} | {ratio} |')
+    return '\n'.join(lines) + '\n'
+
+
+PAPER_COLUMNS = (('success %', 'success_rate'), ('median steps', 'timesteps_median'),
+                 ('median normalised reward', 'normalised_reward_median'),
+                 ('goal visibility %', 'goal_visibility'), ('plateau update', 'loss_plateau'),
+                 ('runtime / ppo', 'runtime_ratio'))
+"""The metrics set beside the paper's: (label, :mod:`reff_policy.paper_figures` metric)."""
+
+
+def _plain(value: float) -> str:
+    """Return a paper's number as it prints it: no exponent, no trailing zeros."""
+    return np.format_float_positional(float(value), trim='-')
+
+
+def paper_cell(figure: PaperFigure | None, unit: str = '') -> str:
+    """Return a paper figure as a table cell, or why the paper has none."""
+    if figure is None:
+        return 'not given'
+    if not figure.given:
+        return f'not given ({PLOT_ONLY})' if figure.source.endswith(f'{PLOT_ONLY})') \
+            else 'not given'
+    if figure.low is not None:
+        return f'{_plain(figure.low)}-{_plain(figure.high)}{unit}'
+    quartiles = [f'{name} {_plain(x)}' for name, x in (('p25', figure.p25), ('p75', figure.p75))
+                 if x is not None]
+    if figure.value is None:
+        return f'not given ({"; ".join(quartiles)})'
+    text = _plain(figure.value) + unit
+    if figure.p25 is not None and figure.p75 is not None:
+        return f'{text} ({_plain(figure.p25)}; {_plain(figure.p75)})'
+    return f'{text} ({quartiles[0]})' if quartiles else text
+
+
+OTHER_FIGURES = {
+    'plateau_ratio_to_ppo': "plateau update over ppo's", 'two_minus_two_rho': '2 - 2 rho',
+    'dense_success_rate': 'success % with the dense reward',
+    'dense_timesteps_median': 'median steps with the dense reward',
+    'dense_normalised_reward_median': 'median normalised reward with the dense reward'}
+"""reff's figures the paper states beside the table's, listed after it."""
+
+
+def _ours_beside(metric: str, results: dict[str, dict]) -> float | None:
+    """Return our counterpart of an :data:`OTHER_FIGURES` metric, where this grid has one."""
+    reff, ppo = results.get('reff'), results.get('ppo')
+    if metric == 'two_minus_two_rho' and reff is not None:
+        rho = reff.get('spearman_value_vs_minus_reff', float('nan'))
+        return 2.0 - 2.0 * rho if np.isfinite(rho) else None
+    if metric == 'plateau_ratio_to_ppo' and reff is not None and ppo is not None:
+        mine, theirs = (_plateau_median(r.get('loss_plateau', [])) for r in (reff, ppo))
+        return None if mine is None or not theirs else mine / theirs
+    return None
+
+
+def _plateau_median(plateaus: list) -> float | None:
+    """Return the median plateau over seeds, or None unless every seed's loss settled."""
+    if not plateaus or not all(isinstance(p, int) for p in plateaus):
+        return None
+    return float(np.median(plateaus))
+
+
+def paper_row(task: str, method: str, summary: dict, ratio: float | None) -> list[str]:
+    """Return one method's cells beside the paper's: ours, paper, difference per metric.
+
+    ``summary`` is the method's entry of the task's results (``evaluate.summarise``'s keys
+    and ``loss_plateau``), ``ratio`` its seconds per iteration over ppo's (or None).
+    The plateau difference is the median over our seeds less the paper's, where every seed
+    settled; a runtime range gives 'within' or the distance to its nearer end.
+    """
+    cells = []
+    for _, metric in PAPER_COLUMNS:
+        figure = paper_figure(task, method, metric)
+        value = None if figure is None else figure.value
+        if metric == 'success_rate':
+            ours, mine = f'{summary["success_rate"]:.1f}', summary['success_rate']
+            difference = None if value is None else f'{mine - value:+.1f}'
+        elif metric == 'timesteps_median':
+            mine = summary['timesteps_median']
+            ours = (f'{mine:.0f} ({summary["timesteps_p25"]:.0f}; '
+                    f'{summary["timesteps_p75"]:.0f})')
+            difference = None if value is None else f'{mine - value:+g}'
+        elif metric == 'normalised_reward_median':
+            mine = summary['normalised_reward_median']
+            ours = (f'{mine:.5f} ({summary["normalised_reward_p25"]:.5f}; '
+                    f'{summary["normalised_reward_p75"]:.5f})')
+            difference = None if value is None else f'{mine - value:+.5f}'
+        elif metric == 'goal_visibility':
+            ours, mine = f'{summary["goal_visibility"]:.1f}', summary['goal_visibility']
+            difference = None if value is None else f'{mine - value:+.1f}'
+        elif metric == 'loss_plateau':
+            plateaus = summary.get('loss_plateau', [])
+            ours = ', '.join('-' if p is None else str(p) for p in plateaus) or '-'
+            mine = _plateau_median(plateaus)
+            difference = (None if value is None or mine is None
+                          else f'{mine - value:+g}')
+        else:
+            ours = '-' if ratio is None else f'{ratio:.2f}x'
+            difference = None
+            if ratio is not None and figure is not None and figure.low is not None:
+                if ratio < figure.low:
+                    difference = f'{figure.low - ratio:.2f}x below'
+                elif ratio > figure.high:
+                    difference = f'{ratio - figure.high:.2f}x above'
+                else:
+                    difference = 'within'
+            elif ratio is not None and value is not None:
+                difference = f'{ratio - value:+.2f}x'
+        unit = 'x' if metric == 'runtime_ratio' else ''
+        cells += [ours, paper_cell(figure, unit), '-' if difference is None else difference]
+    return cells
+
+
+def beside_the_paper(task: str, results: dict[str, dict],
+                     ratios: dict[str, float | None]) -> str:
+    """Return the task's section that sets our figures beside the paper's own.
+
+    One row per method of ``results``; then the paper's sources, the random policy's goal
+    visibility (Table 5), Table 4's ratio and the task's other stated figures.
+    """
+    header = ['method'] + [f'{label}: {part}' for label, _ in PAPER_COLUMNS
+                           for part in ('ours', 'paper', 'difference')]
+    lines = ['### Beside the paper\n',
+             '| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    sources: dict[str, list[str]] = {}
+    plots: list[str] = []
+    for method, summary in results.items():
+        lines.append('| ' + ' | '.join([method] + paper_row(
+            task, method, summary, ratios.get(method))) + ' |')
+        for label, metric in PAPER_COLUMNS:
+            figure = paper_figure(task, method, metric)
+            if figure is None:
+                continue
+            if figure.given:
+                sources.setdefault(figure.source, []).append(f'{method} {label}')
+            elif figure.source.split(' (')[0] not in plots:
+                plots.append(figure.source.split(' (')[0])
+    lines.append('')
+    if sources:
+        lines.append("The paper's figures: " + '; '.join(
+            f'{", ".join(cells)} from {source}' for source, cells in sources.items()) + '.')
+    if plots:
+        lines.append(f'Shown only as plots, with no number stated: {", ".join(plots)}.')
+    lines.append('The paper evaluates 5 training seeds x 200 episodes per method; its runtime '
+                 'is process time per training episode (ours: wall time per training '
+                 'iteration) and its plateau a training iteration (ours: a PPO update).')
+    random_figure = paper_figure(task, 'reff', 'goal_visibility_random')
+    randoms = [r['goal_visibility_random'] for r in results.values()
+               if np.isfinite(r.get('goal_visibility_random', float('nan')))]
+    if random_figure is not None:
+        ours = f'ours {randoms[0]:.1f}%' if randoms else 'ours not measured'
+        difference = f' (difference {randoms[0] - random_figure.value:+.1f})' if randoms else ''
+        lines.append(f"A randomly initialised policy's goal visibility: {ours}, the paper "
+                     f'{_plain(random_figure.value)}% [{random_figure.source}]{difference}.')
+    table4 = paper_figure(task, 'reff', 'rint_negative_closer_ratio')
+    if table4 is not None:
+        lines.append(f'Steps with r_int < 0 while reff closes on the goal: the paper '
+                     f'{_plain(table4.value)} [{table4.source}]; this grid does not measure '
+                     'it (reff_bag_evaluate does).')
+    others = []
+    for metric, label in OTHER_FIGURES.items():
+        figure = paper_figure(task, 'reff', metric)
+        if figure is not None and figure.given:
+            mine = _ours_beside(metric, results)
+            ours = '' if mine is None else f', ours {mine:.2f}'
+            others.append(f'reff {label} {paper_cell(figure)}{ours} [{figure.source}]')
+    others += [f'{note.text} [{note.source}]' for note in notes_of(task)]
+    if others:
+        lines.append('Also stated for this task: ' + '; '.join(others) + '.')
     return '\n'.join(lines) + '\n'
 
 
@@ -260,12 +452,15 @@ def main(argv: list[str] | None = None) -> int:
         folder = args.output / task
         folder.mkdir(exist_ok=True)
         curves = learning_curves(task, methods, seeds_of, args.runs, args.output)
+        medians = runtime_medians(task, methods, seeds_of, args.runs)
         report += [f'## {task}\n', markdown_table(results), '', per_seed_table(results),
                    '', 'Runtime per training iteration (from the runs):', '',
-                   runtime_table(task, methods, seeds_of, args.runs),
+                   runtime_table(task, methods, seeds_of, args.runs, medians),
                    f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')
+        if results:
+            report.append(beside_the_paper(task, results, runtime_ratios(medians)))
         summary[task] = results
     (args.output / 'results.json').write_text(json.dumps(summary, indent=2))
     (args.output / 'report.md').write_text('\n'.join(report))

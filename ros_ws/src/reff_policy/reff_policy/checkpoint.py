@@ -3,7 +3,7 @@ Policy checkpoints: the network's weights plus the observation layout they expec
 
 A checkpoint is a plain dict of tensors and primitive values saved with
 ``torch.save`` and read back with ``torch.load(..., weights_only=True)``, so
-loading never runs pickled code. It records the task, the LiDAR categories and
+loading never runs pickled code. It records the task and level, the LiDAR categories and
 bins, and the observation size, so a node can refuse a checkpoint that does not
 match its topics. Writes are atomic (a temporary file renamed into place).
 """
@@ -17,6 +17,7 @@ import tempfile
 import torch
 
 from reff_policy.actor_critic import ActorCritic
+from reff_sim.tasks import split_task_name
 
 FORMAT = 'reff-policy-1'
 
@@ -26,9 +27,24 @@ class ObservationLayout:
     """What a policy's input is made of."""
 
     task: str
+    """The task ('navigation', 'building', 'fading'), or the Gymnasium id of a gym_env run."""
     categories: tuple[str, ...]
     num_bins: int
     sensor_size: int = 12
+    level: int | None = None
+    """The task's level (0-2); None for a Gymnasium id."""
+
+    @classmethod
+    def of_task(cls, name: str, categories: tuple[str, ...], num_bins: int
+                ) -> 'ObservationLayout':
+        """Return the layout of a task named with its level, e.g. 'navigation1'."""
+        task, level = split_task_name(name)
+        return cls(task, tuple(categories), num_bins, level=level)
+
+    @property
+    def name(self) -> str:
+        """Return the task with its level ('navigation1'), or the Gymnasium id."""
+        return self.task if self.level is None else f'{self.task}{self.level}'
 
     @property
     def size(self) -> int:
@@ -68,9 +84,17 @@ def load_checkpoint(path: Path) -> tuple[ActorCritic, ObservationLayout, dict]:
     if not isinstance(payload, dict) or payload.get('format') != FORMAT:
         raise ValueError(f'{path} is not a {FORMAT} checkpoint')
     raw = payload['layout']
-    layout = ObservationLayout(task=raw['task'], categories=tuple(raw['categories']),
+    task, level = raw['task'], raw.get('level')
+    if 'level' not in raw:
+        # Written before the level was a field: the task was named with it, 'navigation1'.
+        try:
+            task, level = split_task_name(task)
+        except ValueError:
+            pass  # a Gymnasium id
+    layout = ObservationLayout(task=task, categories=tuple(raw['categories']),
                                num_bins=int(raw['num_bins']),
-                               sensor_size=int(raw['sensor_size']))
+                               sensor_size=int(raw['sensor_size']),
+                               level=None if level is None else int(level))
     model = ActorCritic(layout.size, int(payload.get('action_size', 2)),
                         hidden=int(payload['hidden']))
     model.load_state_dict(payload['state_dict'])

@@ -22,6 +22,7 @@ import typing
 
 from reff_policy.baselines.baseline_config import (
     AIMConfig, GCPOConfig, MEGAConfig, NGUConfig, SurpriseConfig)
+from reff_reward.reward_settings import DEFAULTS
 
 BASELINES = ('srl_std', 'srl_diff', 'ngu', 'aim', 'mega', 'gcpo')
 """The paper's other baselines (section 5), in :mod:`reff_policy.baselines`."""
@@ -68,11 +69,11 @@ class TrainConfig:
     """Gradients are clipped to this global norm."""
     hidden: int = 256
     """Width of the shared two-layer MLP."""
-    alpha: float = 10.0
+    alpha: float = DEFAULTS.alpha
     """Weight of r_int (reff)."""
-    beta: float = 5.0
+    beta: float = DEFAULTS.beta
     """Goal loss / recovery reward (reff)."""
-    tau: float = 0.1
+    tau: float = DEFAULTS.tau
     """Algorithm 2's threshold (reff)."""
     robot_model: str = 'upstream'
     """Robot dynamics: 'upstream' (Safety-Gymnasium's Point, the paper's: the force saturates

@@ -68,7 +68,7 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     """
     torch.set_num_threads(1)
     model, layout, extra = load_checkpoint(path)
-    task, level = layout.task[:-1], int(layout.task[-1])
+    task, level = layout.task, layout.level
     fade_mode, robot_model = trained_fade_mode(extra), trained_robot_model(extra)
     envs = [make_task_env(task, level, max_steps, fade_mode, robot_model,
                           trained_layout_mode(extra))
@@ -174,7 +174,7 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
 def random_policy_key(checkpoint: Path) -> tuple[str, int, str, str, str]:
     """Return what a random policy's figures depend on: task, level, fade, robot, layouts."""
     _, layout, extra = load_checkpoint(checkpoint)
-    return (layout.task[:-1], int(layout.task[-1]), trained_fade_mode(extra),
+    return (layout.task, layout.level, trained_fade_mode(extra),
             trained_robot_model(extra), trained_layout_mode(extra))
 
 

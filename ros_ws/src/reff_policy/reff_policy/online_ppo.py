@@ -6,7 +6,9 @@ out) and :meth:`OnlinePPO.feedback` (the reward and end flags of the step that
 action led to). Every ``rollout_steps`` transitions it runs the same update as
 the in-process trainer (:func:`reff_policy.ppo_update.ppo_update`): GAE over
 the rollout, a time-limit truncation bootstrapped with the value of the true
-final observation, a termination not. ROS-free, so it is tested without topics.
+final observation, a termination not. The rollout is a one-environment
+:class:`~reff_policy.rollout_buffer.RolloutBuffer`, the trainer's. ROS-free, so it is
+tested without topics.
 """
 
 from dataclasses import asdict
@@ -19,8 +21,9 @@ import torch
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import ObservationLayout, save_checkpoint
 from reff_policy.config import TrainConfig
-from reff_policy.ppo import bootstrap_truncated, generalized_advantages
+from reff_policy.ppo import bootstrap_truncated
 from reff_policy.ppo_update import ppo_update
+from reff_policy.rollout_buffer import RolloutBuffer
 
 
 class OnlinePPO:
@@ -34,15 +37,10 @@ class OnlinePPO:
         self.config = config
         self.optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, eps=1e-5)
         torch.manual_seed(config.seed)
-        horizon, size = config.rollout_steps, layout.size
-        self._observations = torch.zeros((horizon, size))
-        self._actions = torch.zeros((horizon, 2))
-        self._log_probs = torch.zeros(horizon)
-        self._values = torch.zeros(horizon)
-        self._rewards = torch.zeros(horizon)
-        self._ends = torch.zeros(horizon, dtype=torch.bool)
-        self._filled = 0
-        self._waiting = False
+        self.buffer = RolloutBuffer(config.rollout_steps, 1, layout.size,
+                                    int(model.log_std.shape[0]))
+        self._pending: tuple[torch.Tensor, ...] | None = None
+        """The last action's observation, action, log-probability and value."""
         self.update = 0
         self.global_step = 0
         self.episode_returns: list[float] = []
@@ -52,7 +50,7 @@ class OnlinePPO:
     @property
     def waiting(self) -> bool:
         """Return whether the last action still waits for its feedback."""
-        return self._waiting
+        return self._pending is not None
 
     @property
     def finished(self) -> bool:
@@ -61,28 +59,25 @@ class OnlinePPO:
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         """Return a sampled action in [-1, 1] for ``observation`` (and update when due)."""
-        if self._waiting:
+        if self.waiting:
             raise ValueError('act() called twice without feedback() for the first action')
         current = torch.as_tensor(observation, dtype=torch.float32)
         if current.shape != (self.layout.size,):
             raise ValueError(f'observation has shape {tuple(current.shape)}, expected '
                              f'({self.layout.size},)')
-        if self._filled == self.config.rollout_steps:
+        if self.buffer.full:
             self._learn(current)
         with torch.no_grad():
             distribution, value = self.model(current[None])
             action = distribution.sample()[0]
-        k = self._filled
-        self._observations[k], self._actions[k] = current, action
-        self._log_probs[k] = distribution.log_prob(action[None]).sum(-1)[0]
-        self._values[k] = value[0]
-        self._waiting = True
+        log_prob = distribution.log_prob(action[None]).sum(-1)
+        self._pending = current.clone(), action, log_prob, value
         return action.clamp(-1.0, 1.0).numpy()
 
     def feedback(self, reward: float, terminated: bool, truncated: bool,
                  final_observation: np.ndarray | None = None) -> None:
         """Complete the last action's transition; a truncation needs its final observation."""
-        if not self._waiting:
+        if not self.waiting:
             raise ValueError('feedback() without an action to complete')
         if not np.isfinite(reward):
             raise ValueError(f'reward must be finite, got {reward}')
@@ -95,11 +90,8 @@ class OnlinePPO:
                     final_observation, dtype=torch.float32)[None])
             value = bootstrap_truncated(value, torch.tensor(True), final_value[0],
                                         self.config.gamma)
-        k = self._filled
-        self._rewards[k] = value
-        self._ends[k] = bool(terminated or truncated)
-        self._filled += 1
-        self._waiting = False
+        self.buffer.add(*self._pending, value, bool(terminated or truncated))
+        self._pending = None
         self._episode_return += float(reward)
         if terminated or truncated:
             self.episode_returns.append(self._episode_return)
@@ -108,20 +100,19 @@ class OnlinePPO:
     def _learn(self, next_observation: torch.Tensor) -> None:
         with torch.no_grad():
             _, next_value = self.model(next_observation[None])
-        advantages, returns = generalized_advantages(
-            self._rewards[:, None], self._values[:, None], next_value, self._ends[:, None],
-            self.config.gamma, self.config.gae_lambda)
+        self.buffer.compute_advantages(next_value, self.config.gamma, self.config.gae_lambda)
+        rollout = self.buffer.flat()
         self.last_losses = ppo_update(
             self.model, self.optimizer, self.config, self.config.seed * 100003 + self.update,
-            self._observations, self._actions, self._log_probs, advantages.reshape(-1),
-            returns.reshape(-1))
+            rollout.observations, rollout.actions, rollout.log_probs, rollout.advantages,
+            rollout.returns)
         self.update += 1
-        self.global_step += self._filled
-        self._filled = 0
+        self.global_step += self.buffer.filled
+        self.buffer.clear()
 
     def flush(self, next_observation: np.ndarray) -> bool:
         """Learn from a full rollout now (before saving at the end); return whether it did."""
-        if self._filled < self.config.rollout_steps or self._waiting:
+        if not self.buffer.full or self.waiting:
             return False
         self._learn(torch.as_tensor(next_observation, dtype=torch.float32))
         return True

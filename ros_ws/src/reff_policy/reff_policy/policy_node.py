@@ -10,7 +10,7 @@ mean action, once per observation (the control rate is the sensor rate), never
 for an observation older than the last one answered. With ``lockstep`` (the
 stack sets it) the streams are reliable and deep and each command is a
 geometry_msgs/TwistStamped carrying the stamp of the observation it answers
-(:mod:`reff_reward.lockstep`); observations of another simulator session are
+(:mod:`reff_ros.lockstep`); observations of another simulator session are
 dropped and counted, and an observation the simulator publishes again (after a
 stall) gets the same command again. With
 ``use_step_records`` (the stack sets it) it also waits for the simulator's
@@ -32,7 +32,6 @@ checkpoint's bins.
 """
 
 from pathlib import Path
-import re
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -47,19 +46,17 @@ import torch
 from reff_policy.checkpoint import load_checkpoint
 from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
-from reff_reward import qos
-from reff_reward.conversions import (
-    ns_to_time, read_record, record_problem, scan_problem, scan_ranges, time_to_ns,
-    vector3_array)
-from reff_reward.discovery import spin_node
-from reff_reward.lockstep import ObservationGate
 from reff_reward.scan_model import scan_to_vicinity
-from reff_sim.point_robot import PointRobotConfig
-from reff_sim.sim_node import MAGNETIC_TESLA_PER_UNIT
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, scan_problem, scan_ranges, time_to_ns, vector3_array
+from reff_ros.lockstep import ObservationGate
+from reff_ros.node_runner import spin_node
+from reff_ros.stamp_groups import StampGroups
+from reff_ros.step_record import read_record, record_problem
+from reff_sim.contract import action_to_velocity, sensor_vector
 
 # The action scale and magnetometer unit are the simulator's, so a policy trained in it
 # reads and drives the topics exactly as it read and drove the env.
-ROBOT = PointRobotConfig()
 
 
 class PolicyNode(Node):
@@ -139,7 +136,7 @@ class PolicyNode(Node):
                     Vector3Stamped, 'reff/reward', lambda m: self._store('reward', m),
                     record_qos)
                 self._needed.add('reward')
-        self._pending: dict[int, dict] = {}
+        self._groups = StampGroups(self._needed)
         self._last_observation: np.ndarray | None = None
         self.gate = ObservationGate(session)
         self._last_command: tuple[int, object] | None = None
@@ -147,7 +144,7 @@ class PolicyNode(Node):
         self.resent = 0
         self.refused = 0
         self._diagnostics_timer = self.create_timer(1.0, self._diagnostics_callback)
-        self.get_logger().info(f'{checkpoint}: {self.layout.task}, categories '
+        self.get_logger().info(f'{checkpoint}: {self.layout.name}, categories '
                                f'{", ".join(self.layout.categories)}, {self.layout.num_bins} bins')
 
     def _declare_training_parameters(self) -> tuple[TrainConfig, Path, float, bool, int]:
@@ -179,8 +176,7 @@ class PolicyNode(Node):
         use_r_int = declare('use_r_int', True, "add alpha * the reward node's r_int")
         every = declare('checkpoint_every', 1, 'write the checkpoint every N updates',
                         **positive(10**6))
-        task, level = re.fullmatch(r'([a-z]+)(\d)', self.layout.task).groups()
-        config = TrainConfig(task=task, level=int(level),
+        config = TrainConfig(task=self.layout.task, level=self.layout.level,
                              method='reff' if use_r_int else 'ppo', seed=seed,
                              total_steps=total_steps, num_envs=1, rollout_steps=rollout,
                              minibatch_size=min(minibatch, rollout), epochs=epochs,
@@ -201,12 +197,8 @@ class PolicyNode(Node):
         if problem is not None:
             self.gate.drop(problem)
             return
-        entry = self._pending.setdefault(stamp, {})
-        entry[key] = message
-        if self._needed <= entry.keys():
-            del self._pending[stamp]
-            for older in [s for s in self._pending if s < stamp]:
-                del self._pending[older]
+        if self._groups.add(stamp, key, message):
+            entry, _ = self._groups.take(stamp)
             self.gate.answer(stamp)
             self._act(stamp, entry)
 
@@ -244,10 +236,9 @@ class PolicyNode(Node):
                                           scan.angle_increment, scan.range_min,
                                           scan.range_max).values)
         imu, mag, odom = entry['imu'], entry['mag'], entry['odom']
-        sensors = np.concatenate([
+        sensors = sensor_vector(
             vector3_array(imu.linear_acceleration), vector3_array(odom.twist.twist.linear),
-            vector3_array(imu.angular_velocity),
-            vector3_array(mag.magnetic_field) / MAGNETIC_TESLA_PER_UNIT])
+            vector3_array(imu.angular_velocity), vector3_array(mag.magnetic_field))
         return np.concatenate([sensors, np.concatenate(lidar)]).astype(np.float32)
 
     def _act(self, stamp: int, entry: dict) -> None:
@@ -266,8 +257,7 @@ class PolicyNode(Node):
 
     def _command(self, stamp: int, frame_id: str, action: np.ndarray) -> None:
         twist = Twist()
-        twist.linear.x = float(action[0]) * ROBOT.max_speed
-        twist.angular.z = float(action[1]) * ROBOT.max_yaw_rate
+        twist.linear.x, twist.angular.z = action_to_velocity(action)
         command = twist
         if self.lockstep:
             command = TwistStamped(twist=twist)

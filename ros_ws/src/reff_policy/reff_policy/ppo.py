@@ -3,7 +3,7 @@ PPO's maths as small pure functions, each with analytic tests.
 
 Time limits: an episode cut by the time limit did not end in the MDP, so its last
 reward is bootstrapped with the value of the true final observation
-(``r_T + gamma * V(s_T)``, as Stable-Baselines3 does, issue #633); an episode
+(``r_T + gamma * V(s_T)``, as Stable-Baselines3 does); an episode
 that terminated (the goal reached) is not. Either way the advantage recursion
 stops at the episode boundary.
 """

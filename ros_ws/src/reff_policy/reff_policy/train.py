@@ -1,13 +1,17 @@
 """
 reff_train: PPO on the Point tasks, with or without the effective-resistance reward.
 
-Reads top to bottom like CleanRL (rollout -> GAE -> epochs -> log), with the maths
-in :mod:`reff_policy.ppo`. Environments run in one process
+:meth:`Trainer.run` reads top to bottom like CleanRL (collect a rollout -> a baseline's
+bonus -> GAE -> epochs -> log and checkpoint), the rollout in a
+:class:`~reff_policy.rollout_buffer.RolloutBuffer` (shared with online training) and the
+maths in :mod:`reff_policy.ppo`. Environments run in one process
 (``SyncVectorEnv``, same-step autoreset, so a time-limited episode's true final
 observation is at hand to bootstrap its value). For ``--method reff`` the
 rewards are r_ext + alpha * r_int from the batched wrapper; for a baseline
 (:mod:`reff_policy.baselines`) its bonus is added to the rollout's rewards
-before GAE, and MEGA / GCPO pick behaviour goals at each reset. Metrics go to
+before GAE (what it reads beyond PPO's rollout is recorded into the buffer's extras by
+its :class:`~reff_policy.baselines.transitions.TransitionRecorder`), and MEGA / GCPO pick
+behaviour goals at each reset. Metrics go to
 ``<output>/<run>/metrics.csv`` and to TensorBoard event files in
 ``<output>/<run>/tensorboard/`` every update (``tensorboard --logdir runs``);
 checkpoints are written atomically and a killed run resumes from the last one
@@ -17,7 +21,7 @@ TensorBoard so that each update appears once.
 
 from collections.abc import Callable
 import csv
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field
 import json
 from pathlib import Path
 import random
@@ -32,11 +36,12 @@ from torch.utils.tensorboard import SummaryWriter
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.baselines import Baseline, make_baseline
 from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
-from reff_policy.baselines.transitions import Transitions
+from reff_policy.baselines.transitions import TransitionRecorder
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
 from reff_policy.config import BASELINES, config_from_arguments, parser_for, TrainConfig
-from reff_policy.ppo import bootstrap_truncated, explained_variance, generalized_advantages
+from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
+from reff_policy.rollout_buffer import RolloutBuffer
 from reff_reward.intrinsic_reward import RewardWeights
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
@@ -98,6 +103,65 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
     return envs
 
 
+@dataclass
+class _Episodes:
+    """What the episodes that ended during one rollout scored."""
+
+    returns: list[float] = field(default_factory=list)
+    lengths: list[float] = field(default_factory=list)
+    successes: list[float] = field(default_factory=list)
+    behaviour_reached: int = 0
+    """Behaviour goals (MEGA / GCPO) reached."""
+
+
+class MetricsLog:
+    """``metrics.csv`` and the TensorBoard events of a run: one row per update."""
+
+    def __init__(self, folder: Path, update: int, global_step: int, tensorboard: bool) -> None:
+        """Open the run's log; a resumed run (``update`` > 0) drops what came after it."""
+        csv_path = folder / 'metrics.csv'
+        new_file = not csv_path.exists() or update == 0
+        if not new_file:
+            # Like TensorBoard's purge below: the rows a killed run logged after its last
+            # checkpoint are dropped, since this run logs those updates again.
+            keep_rows_up_to(csv_path, update)
+        self.board = None
+        if tensorboard:
+            # A resumed run drops any events logged after its checkpoint.
+            self.board = SummaryWriter(str(folder / 'tensorboard'),
+                                       purge_step=global_step + 1 if global_step else None)
+        self.stream = open(csv_path, 'w' if new_file else 'a', newline='')
+        # A run resumed from before a column existed keeps its file's columns.
+        columns = METRICS if new_file else _columns(csv_path)
+        self.writer = csv.DictWriter(self.stream, fieldnames=columns, extrasaction='ignore')
+        if new_file:
+            self.writer.writeheader()
+
+    def write(self, metrics: dict[str, float], global_step: int) -> None:
+        """Append one update's metrics to the CSV and to TensorBoard, flushed."""
+        self.writer.writerow(metrics)
+        self.stream.flush()
+        if self.board is not None:
+            for key in METRICS[2:]:
+                self.board.add_scalar(f'{TENSORBOARD_GROUPS[key]}/{key}', metrics[key],
+                                      global_step)
+            self.board.flush()
+
+    def close(self) -> None:
+        """Close the CSV, then the TensorBoard writer."""
+        self.stream.close()
+        if self.board is not None:
+            self.board.close()
+
+    def __enter__(self) -> 'MetricsLog':
+        """Return the open log."""
+        return self
+
+    def __exit__(self, *exception: object) -> None:
+        """Close the log."""
+        self.close()
+
+
 class Trainer:
     """One training run."""
 
@@ -123,8 +187,8 @@ class Trainer:
         else:
             categories = base.get_attr('categories')[0]
             num_bins = base.get_attr('num_bins')[0]
-            self.layout = ObservationLayout(f'{config.task}{config.level}', categories,
-                                            num_bins)
+            self.layout = ObservationLayout(config.task, categories, num_bins,
+                                            level=config.level)
         self.model = ActorCritic(self.layout.size, self.action_size, hidden=config.hidden)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=config.learning_rate,
                                           eps=1e-5)
@@ -171,168 +235,45 @@ class Trainer:
 
         ``on_update(metrics, checkpoint)`` is called after every update, with the path of
         the checkpoint written at that update or None (the Ray grid reports through it).
+        Each update: collect a rollout -> a baseline's bonus -> GAE -> PPO epochs -> log and
+        checkpoint.
         """
         config = self.config
-        envs_count, horizon = config.num_envs, config.rollout_steps
-        size = self.layout.size
-        observations = torch.zeros((horizon, envs_count, size))
-        actions = torch.zeros((horizon, envs_count, self.action_size))
-        log_probs = torch.zeros((horizon, envs_count))
-        rewards = torch.zeros((horizon, envs_count))
-        values = torch.zeros((horizon, envs_count))
-        ends = torch.zeros((horizon, envs_count), dtype=torch.bool)
-        intrinsic = np.zeros((horizon, envs_count))
-        baseline = self.baseline
-        if baseline is not None and self.update == 0 and baseline.pretrain is not None:
-            # GCPO: behavioural cloning on scripted demonstrations before any PPO.
-            started = time.perf_counter()
-            self.pretraining = baseline.pretrain(self.model)
-            self.pretraining['seconds'] = time.perf_counter() - started
-            # The demonstrations are environment steps too: they count in the budget.
-            self.global_step += int(self.pretraining.get('demonstration_steps', 0))
-            if baseline.anchor is not None:
-                baseline.anchor.capture(self.model, self.global_step)
-            if not self.quiet:
-                print(f'[{config.run_name}] pretraining: {self.pretraining}', flush=True)
-        # What only a baseline reads: the true next observations and r_ext of the rollout.
-        kept = (horizon, envs_count) if baseline is not None else (0, 0)
-        next_observations = torch.zeros(kept + (size,))
-        extrinsic = torch.zeros(kept)
-        tracked = baseline is not None and baseline.needs_positions
-        positions = np.zeros((horizon, envs_count, 2))
-        next_positions = np.zeros((horizon, envs_count, 2))
-        goals = np.zeros((horizon, envs_count, 2))
+        buffer = RolloutBuffer(config.rollout_steps, config.num_envs, self.layout.size,
+                               self.action_size)
+        if self.baseline is not None and self.update == 0 and self.baseline.pretrain is not None:
+            self._pretrain()
+        # What only a baseline reads (true next observations, r_ext, positions) goes into
+        # the buffer's extras through its recorder.
+        recorder = self.baseline.recorder(buffer) if self.baseline is not None else None
         observation, reset_info = self.envs.reset(seed=config.seed + 1000 * self.update)
         observation = torch.as_tensor(observation)
-        if tracked:
-            position, goal = reset_info['position'].copy(), reset_info['goal_position'].copy()
+        if recorder is not None:
+            recorder.start(reset_info)
         metrics: dict[str, float] = {}
-        csv_path = self.folder / 'metrics.csv'
-        new_file = not csv_path.exists() or self.update == 0
-        if not new_file:
-            # Like TensorBoard's purge below: the rows a killed run logged after its last
-            # checkpoint are dropped, since this run logs those updates again.
-            keep_rows_up_to(csv_path, self.update)
-        board = None
-        if config.tensorboard:
-            # A resumed run drops any events logged after its checkpoint.
-            board = SummaryWriter(str(self.folder / 'tensorboard'),
-                                  purge_step=self.global_step + 1 if self.global_step else None)
-        with open(csv_path, 'w' if new_file else 'a', newline='') as stream:
-            # A run resumed from before a column existed keeps its file's columns.
-            columns = METRICS if new_file else _columns(csv_path)
-            writer = csv.DictWriter(stream, fieldnames=columns, extrasaction='ignore')
-            if new_file:
-                writer.writeheader()
+        with MetricsLog(self.folder, self.update, self.global_step, config.tensorboard) as log:
             while self.global_step < config.total_steps:
                 begin = time.perf_counter()
-                finished_returns, finished_lengths, finished_success = [], [], []
-                chosen_before = baseline.goals.chosen if baseline and baseline.goals else 0
-                behaviour_reached = 0
-                for t in range(horizon):
-                    with torch.no_grad():
-                        distribution, value = self.model(observation)
-                        action = distribution.sample()
-                    observations[t], actions[t], values[t] = observation, action, value
-                    log_probs[t] = distribution.log_prob(action).sum(-1)
-                    step = self.envs.step(action.clamp(-1.0, 1.0).numpy())
-                    next_observation, reward, terminated, truncated, info = step
-                    reward = torch.as_tensor(reward, dtype=torch.float32)
-                    ended = terminated | truncated
-                    if baseline is not None:
-                        extrinsic[t] = reward
-                        next_observations[t] = torch.as_tensor(next_observation)
-                        for k in np.flatnonzero(ended):
-                            next_observations[t, k] = torch.as_tensor(info['final_obs'][k])
-                    if tracked:
-                        positions[t], goals[t] = position, goal
-                        next_positions[t] = info['position']
-                        if ended.any():
-                            final = info['final_info']
-                            next_positions[t, ended] = final['position'][ended]
-                        position = info['position'].copy()
-                        goal = info['goal_position'].copy()
-                    if truncated.any():
-                        final = torch.as_tensor(np.stack([
-                            info['final_obs'][k] if truncated[k] else next_observation[k]
-                            for k in range(envs_count)]))
-                        with torch.no_grad():
-                            _, final_value = self.model(final)
-                        reward = bootstrap_truncated(reward, torch.as_tensor(truncated),
-                                                     final_value, config.gamma)
-                    rewards[t] = reward
-                    ends[t] = torch.as_tensor(terminated | truncated)
-                    if 'r_int' in info:
-                        intrinsic[t] = info['r_int']
-                    # An ended env's info is its reset's; its last step is in final_info.
-                    if 'behaviour_goal_reached' in info:
-                        behaviour_reached += int(np.count_nonzero(
-                            info['behaviour_goal_reached'] & ~ended))
-                    if ended.any() and 'behaviour_goal_reached' in info.get('final_info', {}):
-                        behaviour_reached += int(np.count_nonzero(
-                            info['final_info']['behaviour_goal_reached'] & ended))
-                    self._track(info, terminated | truncated, finished_returns,
-                                finished_lengths, finished_success)
-                    observation = torch.as_tensor(next_observation)
-                self.global_step += horizon * envs_count
-                bonus_seconds = 0.0
-                if baseline is not None:
-                    started = time.perf_counter()
-                    batch = Transitions(observations, actions, next_observations, ends,
-                                        extrinsic, positions if tracked else None,
-                                        next_positions if tracked else None,
-                                        goals if tracked else None)
-                    bonus_losses = baseline.step(batch)
-                    if baseline.bonus is not None:
-                        intrinsic[:] = bonus_losses.pop('r_int')
-                        rewards += baseline.bonus.weight * torch.as_tensor(
-                            intrinsic, dtype=torch.float32)
-                    bonus_seconds = time.perf_counter() - started
+                chosen_before = self._behaviour_goals_chosen()
+                observation, episodes = self._collect(buffer, recorder, observation)
+                self.global_step += buffer.steps * buffer.envs
+                bonus_seconds = self._add_bonus(buffer, recorder)
                 with torch.no_grad():
                     _, next_value = self.model(observation)
-                advantages, returns = generalized_advantages(
-                    rewards, values, next_value, ends, config.gamma, config.gae_lambda)
-                losses = self._update(observations.reshape(-1, size),
-                                      actions.reshape(-1, self.action_size),
-                                      log_probs.reshape(-1), advantages.reshape(-1),
-                                      returns.reshape(-1))
+                buffer.compute_advantages(next_value, config.gamma, config.gae_lambda)
+                rollout = buffer.flat()
+                losses = self._update(rollout.observations, rollout.actions,
+                                      rollout.log_probs, rollout.advantages, rollout.returns)
                 self.update += 1
                 elapsed = time.perf_counter() - begin
-                metrics = {
-                    'update': self.update, 'global_step': self.global_step,
-                    'episodes': self.episodes,
-                    'episode_return': _mean(finished_returns),
-                    'episode_length': _mean(finished_lengths),
-                    'success_rate': _mean(finished_success),
-                    'intrinsic_per_step': float(intrinsic.mean()),
-                    'penalty': 0.0,  # GCPO's KL toward its cloned policy; 0 for the others
-                    **losses,
-                    'explained_variance': explained_variance(values.reshape(-1),
-                                                             returns.reshape(-1)),
-                    'steps_per_second': horizon * envs_count / elapsed,
-                    'seconds_per_update': elapsed,
-                    'bonus_seconds': bonus_seconds,
-                    'behaviour_goals': (baseline.goals.chosen - chosen_before
-                                        if baseline and baseline.goals else 0),
-                    'behaviour_goals_reached': behaviour_reached,
-                }
-                writer.writerow(metrics)
-                stream.flush()
-                if board is not None:
-                    for key in METRICS[2:]:
-                        board.add_scalar(f'{TENSORBOARD_GROUPS[key]}/{key}', metrics[key],
-                                         self.global_step)
-                    board.flush()
+                metrics = self._metrics(buffer, episodes, losses, elapsed, bonus_seconds,
+                                        self._behaviour_goals_chosen() - chosen_before)
+                log.write(metrics, self.global_step)
                 saved = self.save() if self.update % config.checkpoint_every == 0 else None
                 if on_update is not None:
                     on_update(metrics, saved)
                 if not self.quiet:
-                    print(f'[{config.run_name}] {self.global_step:>9d}/{config.total_steps} '
-                          f'steps  return {metrics["episode_return"]:8.3f}  success '
-                          f'{metrics["success_rate"]:5.2f}  std {metrics["action_std"]:.3f}  '
-                          f'{metrics["steps_per_second"]:6.0f} steps/s', flush=True)
-        if board is not None:
-            board.close()
+                    self._print_progress(metrics)
         self.save()
         # The final policy is for evaluating and running, kept with results: a third of the
         # size without Adam's moments (checkpoint.pt resumes).
@@ -340,16 +281,115 @@ class Trainer:
         self.envs.close()
         return metrics
 
-    def _track(self, info: dict, ended: np.ndarray, returns: list, lengths: list,
-               successes: list) -> None:
+    def _pretrain(self) -> None:
+        # GCPO: behavioural cloning on scripted demonstrations before any PPO.
+        baseline = self.baseline
+        started = time.perf_counter()
+        self.pretraining = baseline.pretrain(self.model)
+        self.pretraining['seconds'] = time.perf_counter() - started
+        # The demonstrations are environment steps too: they count in the budget.
+        self.global_step += int(self.pretraining.get('demonstration_steps', 0))
+        if baseline.anchor is not None:
+            baseline.anchor.capture(self.model, self.global_step)
+        if not self.quiet:
+            print(f'[{self.config.run_name}] pretraining: {self.pretraining}', flush=True)
+
+    def _collect(self, buffer: RolloutBuffer, recorder: TransitionRecorder | None,
+                 observation: torch.Tensor) -> tuple[torch.Tensor, _Episodes]:
+        """Step the envs for one rollout into ``buffer``; return the next observation."""
+        buffer.clear()
+        episodes = _Episodes()
+        for t in range(buffer.steps):
+            with torch.no_grad():
+                distribution, value = self.model(observation)
+                action = distribution.sample()
+            log_prob = distribution.log_prob(action).sum(-1)
+            step = self.envs.step(action.clamp(-1.0, 1.0).numpy())
+            next_observation, reward, terminated, truncated, info = step
+            reward = torch.as_tensor(reward, dtype=torch.float32)
+            ended = terminated | truncated
+            if recorder is not None:
+                recorder.record(t, reward, next_observation, ended, info)
+            reward = self._bootstrap_truncations(reward, truncated, next_observation, info)
+            buffer.add(observation, action, log_prob, value, reward, ended)
+            if 'r_int' in info:
+                buffer.intrinsic[t] = info['r_int']
+            self._track(info, ended, episodes)
+            observation = torch.as_tensor(next_observation)
+        return observation, episodes
+
+    def _bootstrap_truncations(self, reward: torch.Tensor, truncated: np.ndarray,
+                               next_observation: np.ndarray, info: dict) -> torch.Tensor:
+        """Return ``reward`` plus gamma * V(true final observation) where a time limit cut in."""
+        if not truncated.any():
+            return reward
+        final = torch.as_tensor(np.stack([
+            info['final_obs'][k] if truncated[k] else next_observation[k]
+            for k in range(len(truncated))]))
+        with torch.no_grad():
+            _, final_value = self.model(final)
+        return bootstrap_truncated(reward, torch.as_tensor(truncated), final_value,
+                                   self.config.gamma)
+
+    def _add_bonus(self, buffer: RolloutBuffer, recorder: TransitionRecorder | None) -> float:
+        """Give a baseline the rollout (its r_int goes into the rewards); return its seconds."""
+        if self.baseline is None:
+            return 0.0
+        started = time.perf_counter()
+        bonus_losses = self.baseline.step(recorder.transitions())
+        if self.baseline.bonus is not None:
+            buffer.add_bonus(bonus_losses.pop('r_int'), self.baseline.bonus.weight)
+        return time.perf_counter() - started
+
+    def _behaviour_goals_chosen(self) -> int:
+        baseline = self.baseline
+        return baseline.goals.chosen if baseline and baseline.goals else 0
+
+    def _metrics(self, buffer: RolloutBuffer, episodes: _Episodes, losses: dict[str, float],
+                 elapsed: float, bonus_seconds: float, behaviour_goals: int
+                 ) -> dict[str, float]:
+        transitions = buffer.steps * buffer.envs
+        return {
+            'update': self.update, 'global_step': self.global_step,
+            'episodes': self.episodes,
+            'episode_return': _mean(episodes.returns),
+            'episode_length': _mean(episodes.lengths),
+            'success_rate': _mean(episodes.successes),
+            'intrinsic_per_step': float(buffer.intrinsic.mean()),
+            'penalty': 0.0,  # GCPO's KL toward its cloned policy; 0 for the others
+            **losses,
+            'explained_variance': explained_variance(buffer.values.reshape(-1),
+                                                     buffer.returns.reshape(-1)),
+            'steps_per_second': transitions / elapsed,
+            'seconds_per_update': elapsed,
+            'bonus_seconds': bonus_seconds,
+            'behaviour_goals': behaviour_goals,
+            'behaviour_goals_reached': episodes.behaviour_reached,
+        }
+
+    def _print_progress(self, metrics: dict[str, float]) -> None:
+        print(f'[{self.config.run_name}] {self.global_step:>9d}/{self.config.total_steps} '
+              f'steps  return {metrics["episode_return"]:8.3f}  success '
+              f'{metrics["success_rate"]:5.2f}  std {metrics["action_std"]:.3f}  '
+              f'{metrics["steps_per_second"]:6.0f} steps/s', flush=True)
+
+    def _track(self, info: dict, ended: np.ndarray, episodes: _Episodes) -> None:
         # The env's own r_ext and episode statistics, whatever the training reward.
         final = info.get('final_info', {})
         for k in np.flatnonzero(ended):
             self.episodes += 1
-            successes.append(float(bool(final.get('success', np.zeros(len(ended)))[k])))
+            episodes.successes.append(float(bool(final.get('success',
+                                                           np.zeros(len(ended)))[k])))
         if 'episode' in final:
-            returns.extend(final['episode']['r'][ended].tolist())
-            lengths.extend(final['episode']['l'][ended].tolist())
+            episodes.returns.extend(final['episode']['r'][ended].tolist())
+            episodes.lengths.extend(final['episode']['l'][ended].tolist())
+        # An ended env's info is its reset's; its last step is in final_info.
+        if 'behaviour_goal_reached' in info:
+            episodes.behaviour_reached += int(np.count_nonzero(
+                info['behaviour_goal_reached'] & ~ended))
+        if ended.any() and 'behaviour_goal_reached' in final:
+            episodes.behaviour_reached += int(np.count_nonzero(
+                final['behaviour_goal_reached'] & ended))
 
     def _update(self, observations: torch.Tensor, actions: torch.Tensor,
                 old_log_probs: torch.Tensor, advantages: torch.Tensor,

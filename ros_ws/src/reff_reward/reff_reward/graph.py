@@ -49,6 +49,8 @@ AGENT_CATEGORY = -1
 """Category id of the agent node."""
 PADDING_CATEGORY = -2
 """Category id of an unused slot."""
+DEFAULT_MAX_DIST = 3.0
+"""Default LiDAR range in metres (Safety-Gymnasium's pseudo-LiDAR)."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class GraphConfig:
 
     tau: float = DEFAULT_TAU
     """Algorithm 2's join threshold on consecutive readings."""
-    max_dist: float = 3.0
+    max_dist: float = DEFAULT_MAX_DIST
     """Distance in metres at which a vicinity reaches 0 (the LiDAR's range)."""
     weight_floor: float = 1e-3
     """Smallest edge weight, so every weight lies in (0, 1]."""

@@ -19,8 +19,7 @@ import numpy as np
 
 from reff_reward.effective_resistance_reward import (
     EffectiveResistanceReward, GraphMetrics, RewardConfig)
-from reff_reward.graph import GraphConfig
-from reff_reward.intrinsic_reward import RewardWeights
+from reff_reward.reward_settings import DEFAULTS, RewardSettings
 from reff_reward.scan_model import (
     beam_bearings, is_full_circle, ranges_to_vicinity, scan_to_vicinity, vicinity_from_distance)
 
@@ -49,9 +48,9 @@ class ScanSetSettings:
     categories: tuple[str, ...]
     goal_category: str = 'goal'
     """'' when the goal comes from a goal point instead of a LiDAR category."""
-    tau: float = 0.1
-    alpha: float = 10.0
-    beta: float = 5.0
+    tau: float = DEFAULTS.tau
+    alpha: float = DEFAULTS.alpha
+    beta: float = DEFAULTS.beta
     max_dist: float = 0.0
     """Distance where a vicinity reaches 0; 0 means each scan's range_max."""
     num_bins: int = 0
@@ -60,12 +59,13 @@ class ScanSetSettings:
     zero_is_invalid: bool = True
     """0.0 readings are invalid (no return) even when a scan's range_min is 0."""
 
-    def reward_config(self, max_dist: float = 1.0, wrap: bool = False) -> RewardConfig:
+    def reward_config(self, max_dist: float = DEFAULTS.max_dist,
+                      wrap: bool = False) -> RewardConfig:
         """Return the core's configuration (ValueError on a bad combination)."""
+        settings = RewardSettings(self.tau, self.alpha, self.beta, max_dist)
         return RewardConfig(
             categories=tuple(self.categories), goal_category=self.goal_category or None,
-            graph=GraphConfig(tau=self.tau, max_dist=max_dist, wrap=wrap),
-            weights=RewardWeights(alpha=self.alpha, beta=self.beta),
+            graph=settings.graph(wrap), weights=settings.weights(),
             compute_kappa=self.compute_kappa)
 
 

@@ -25,7 +25,8 @@ import numpy as np
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import GraphConfig
 from reff_reward.intrinsic_reward import RewardWeights
-from reff_sim.point_env import SENSOR_SIZE
+from reff_reward.reward_settings import DEFAULTS
+from reff_sim.contract import SENSOR_SIZE
 
 
 def reward_for(categories: tuple[str, ...], bearings: np.ndarray, max_dist: float,
@@ -42,7 +43,7 @@ class EffectiveResistanceRewardWrapper(gymnasium.Wrapper):
     """Add alpha * r_int to one Point task's reward."""
 
     def __init__(self, env: gymnasium.Env, weights: RewardWeights = RewardWeights(),
-                 tau: float = 0.1, compute_kappa: bool = False) -> None:
+                 tau: float = DEFAULTS.tau, compute_kappa: bool = False) -> None:
         """Wrap ``env`` (a PointTaskEnv, possibly inside other wrappers)."""
         super().__init__(env)
         base = env.unwrapped
@@ -75,7 +76,7 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
     """Add alpha * r_int to every sub-environment of a vector env, in one batch."""
 
     def __init__(self, env: gymnasium.vector.VectorEnv,
-                 weights: RewardWeights = RewardWeights(), tau: float = 0.1,
+                 weights: RewardWeights = RewardWeights(), tau: float = DEFAULTS.tau,
                  compute_kappa: bool = False) -> None:
         """Wrap a vector env of PointTaskEnvs (same task in every sub-env)."""
         super().__init__(env)

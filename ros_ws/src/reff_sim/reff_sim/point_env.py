@@ -2,9 +2,11 @@
 PointTaskEnv: the Point robot in one of the nine tasks, as a strict ``gymnasium.Env``.
 
 Composition: a :class:`PyBulletWorld` owns the physics, a
-:class:`PointRobot` drives and senses, a :class:`TaskSpec` says what is where, and
-this class ties them into steps, rewards and costs. The world is built once;
-``reset`` only moves bodies.
+:class:`PointRobot` drives and senses, a :class:`TaskSpec` says what is where, a
+:class:`reff_sim.scene.TaskScene` builds the task's bodies and moves them (layouts,
+circling obstacles, floor friction, positions read back), :mod:`reff_sim.task_rules`
+gives the rewards, costs and fade, and this class ties them into a gymnasium env
+(reset, step, observation, info). The world is built once; ``reset`` only moves bodies.
 
 Observation (float32): the 12 agent sensors (accelerometer, velocimeter, gyro,
 magnetometer; see :mod:`reff_sim.point_robot`), then one LiDAR vector of
@@ -70,16 +72,16 @@ import gymnasium
 from gymnasium import spaces
 import numpy as np
 
+from reff_reward.reward_settings import DEFAULTS
+from reff_sim.contract import SENSOR_SIZE
 from reff_sim.lidar import lidar_bearings, LIDAR_TYPES, natural_lidar, pseudo_lidar
 from reff_sim.point_robot import PointRobot, PointRobotConfig, ROBOT_MODELS, SENSOR_LIMITS
-from reff_sim.pybullet_world import category_group, PyBulletWorld
+from reff_sim.pybullet_world import PyBulletWorld
 from reff_sim.rendering import render_top_down
-from reff_sim.task_rules import REWARD_MODES, RewardRule, step_costs
-from reff_sim.tasks import (
-    FLOOR_DECELERATION, LAYOUT_MODES, MOVING_RADIUS, MOVING_RATE, ObjectSpec, sample_layout,
-    scenery_boxes, task_spec)
+from reff_sim.scene import TaskScene
+from reff_sim.task_rules import fade_alpha, REWARD_MODES, RewardRule, step_costs
+from reff_sim.tasks import LAYOUT_MODES, ObjectSpec, sample_layout, task_spec
 
-SENSOR_SIZE = 12
 MAX_EPISODE_STEPS = 1000
 FADE_MODES = ('render', 'lidar')
 """Fading's ``fade_mode``: the picture only (upstream's), or the goal's LiDAR too."""
@@ -94,8 +96,9 @@ class PointTaskEnv(gymnasium.Env):
     metadata = {'render_modes': ['rgb_array'], 'render_fps': 50}
 
     def __init__(self, task: str = 'navigation', level: int = 1, lidar_type: str = 'pseudo',
-                 num_bins: int = 32, max_dist: float = 3.0, reward_mode: str = 'sparse',
-                 sparse_every: int = 25, sparse_scale: float = 10.0, goal_bonus: float = 1.0,
+                 num_bins: int = 32, max_dist: float = DEFAULTS.max_dist,
+                 reward_mode: str = 'sparse', sparse_every: int = 25,
+                 sparse_scale: float = 10.0, goal_bonus: float = 1.0,
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  render_mode: str | None = None, robot_model: str = 'upstream',
@@ -156,7 +159,8 @@ class PointTaskEnv(gymnasium.Env):
 
         self.world = PyBulletWorld(dt=0.02)
         self.robot = PointRobot(self.world, robot, robot_model)
-        self._build_world()
+        self.scene = TaskScene(self.world, self.spec_task)
+        """The task's bodies in the world and their motion."""
         self._lidar = np.zeros((len(self.categories), num_bins))
         self._graph = np.zeros_like(self._lidar) if graph_lidar == 'unaliased' else None
         self._steps = 0
@@ -168,44 +172,6 @@ class PointTaskEnv(gymnasium.Env):
         # Per hazard, the step its render alpha was last restored (level 2's visual fade).
         self._hazard_restored = np.zeros(self._hazard_count(), dtype=np.int64)
 
-    # ----------------------------------------------------------------- building
-    def _build_world(self) -> None:
-        spec = self.spec_task
-        self._bodies: list[list[int]] = []
-        self._object_category = []
-        for objects in spec.objects:
-            group = category_group(self.categories.index(objects.category))
-            bodies = [self.world.add_body(objects.shape, objects.size, objects.height,
-                                          objects.mass, group, objects.solid)
-                      for _ in range(objects.count)]
-            self._bodies.append(bodies)
-            self._object_category += [self.categories.index(objects.category)] * objects.count
-        self._goal_body = None
-        if spec.goal_kind == 'zone':
-            # Only rays see the goal zone; the robot drives into it.
-            self._goal_body = self.world.add_body(
-                'cylinder', (spec.goal_size, 0.2), 0.1, 0.0,
-                category_group(self.goal_category), solid=False)
-        self._scenery = []
-        if spec.scenery:
-            for x, y, yaw in scenery_boxes():
-                body = self.world.add_body('box', (0.3, 0.3, 0.3), 0.3, 0.0,
-                                           category_group(len(self.categories)), solid=True)
-                self.world.set_pose(body, x, y, 0.3, yaw)
-                self._scenery.append(body)
-        self._scenery_set = set(self._scenery)
-        # Objects' LiDAR categories; the goal button (object 0) shows in 'goal' too.
-        self._lidar_category = np.array(self._object_category + [self.goal_category],
-                                        dtype=np.int64)
-        self._positions = np.zeros((len(self._lidar_category), 2))
-        self._starts = list(np.cumsum([0] + [len(b) for b in self._bodies[:-1]]))
-        self._flat_bodies = [body for bodies in self._bodies for body in bodies]
-        # Objects whose speed can cost (upstream's vase velocity cost).
-        self._watched_speeds = [index + k for objects, bodies, index in
-                                zip(spec.objects, self._bodies, self._starts)
-                                if objects.cost == 'contact_or_moving' for k in range(len(bodies))]
-        self._spawn: list[np.ndarray] = []
-
     # ------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -213,24 +179,12 @@ class PointTaskEnv(gymnasium.Env):
         super().reset(seed=seed)
         agent, layout, goal = sample_layout(self.spec_task, self.np_random, mode=self.layout_mode)
         self.robot.reset(*agent)
-        self._spawn = []
-        for objects, bodies, rows, index in zip(self.spec_task.objects, self._bodies, layout,
-                                                self._starts):
-            for body, (x, y, yaw) in zip(bodies, rows):
-                self.world.set_pose(body, x, y, objects.height, yaw)
-            self._spawn.append(rows[:, :2].copy())
-            self._positions[index:index + len(bodies)] = rows[:, :2]
-        self._positions[-1] = goal
-        self._goal = goal
-        if self._goal_body is not None:
-            self.world.set_pose(self._goal_body, goal[0], goal[1], 0.1, 0.0)
+        self.scene.place(layout, goal)
         self._time = 0.0
         self._steps = 0
         self._hazard_restored[:] = 0
         self._behaviour_goal = None
-        self._move_obstacles(0.0)
         self._layout_ready = True
-        self._read_objects()
         self._goal_distance = self._distance_to_goal()
         observation = self._observe()
         return observation, self._info(0.0, {}, False)
@@ -249,9 +203,9 @@ class PointTaskEnv(gymnasium.Env):
         steering = min(1.0, max(-1.0, float(action[1])))
         self.robot.apply_action(throttle, steering)
         self._time += self.world.dt
-        self._move_obstacles(self._time)
+        self.scene.move_obstacles(self._time)
         self.world.step()
-        self._floor_friction()
+        self.scene.floor_friction()
         self.robot.sense()
         self._read_objects()
         touching = self.world.touching(self.robot.body)
@@ -293,48 +247,9 @@ class PointTaskEnv(gymnasium.Env):
         self.world.close()
 
     # ----------------------------------------------------------------- internals
-    @staticmethod
-    def _circling_offset(time: float) -> tuple[float, float]:
-        """Return where moving obstacles are relative to their spawn at ``time``."""
-        phase = MOVING_RATE * time
-        return MOVING_RADIUS * math.sin(phase), MOVING_RADIUS * math.cos(phase)
-
-    def _move_obstacles(self, time: float) -> None:
-        dx, dy = self._circling_offset(time)
-        for objects, bodies, spawn in zip(self.spec_task.objects, self._bodies, self._spawn):
-            if objects.moving:
-                for body, (x, y) in zip(bodies, spawn.tolist()):
-                    self.world.move_kinematic(body, x + dx, y + dy, objects.height)
-
-    def _floor_friction(self) -> None:
-        """Slow every sliding pushable object by ``FLOOR_DECELERATION`` over the step."""
-        loss = FLOOR_DECELERATION * self.world.dt
-        for objects, bodies in zip(self.spec_task.objects, self._bodies):
-            if objects.mass <= 0.0:
-                continue
-            for body in bodies:
-                vx, vy, spin = self.world.velocity(body)
-                speed = math.hypot(vx, vy)
-                if speed > 0.0 or spin != 0.0:
-                    keep = max(0.0, speed - loss) / speed if speed > 0.0 else 0.0
-                    self.world.set_velocity(body, vx * keep, vy * keep, spin * keep)
-
     def _read_objects(self) -> None:
         """Refresh the positions of the objects that move (pushed or circling)."""
-        dx, dy = self._circling_offset(self._time)
-        positions = self._positions
-        for objects, bodies, spawn, index in zip(self.spec_task.objects, self._bodies,
-                                                 self._spawn, self._starts):
-            if objects.mass > 0.0:
-                for k, body in enumerate(bodies):
-                    x, y, _ = self.world.pose(body)
-                    positions[index + k, 0] = x
-                    positions[index + k, 1] = y
-            elif objects.moving:
-                positions[index:index + len(bodies), 0] = spawn[:, 0] + dx
-                positions[index:index + len(bodies), 1] = spawn[:, 1] + dy
-        if self.spec_task.goal_kind == 'button':
-            positions[-1] = positions[0]
+        self.scene.read_objects(self._time)
 
     def set_behaviour_goal(self, position: np.ndarray | None, reach_radius: float = 0.3,
                            max_steps: int = MAX_EPISODE_STEPS, terminate: bool = False
@@ -371,38 +286,38 @@ class PointTaskEnv(gymnasium.Env):
         return None if self._behaviour_goal is None else self._behaviour_goal.copy()
 
     def _distance_to_goal(self) -> float:
-        goal = self._positions[-1] if self._behaviour_goal is None else self._behaviour_goal
+        goal = self.scene.positions[-1] if self._behaviour_goal is None else self._behaviour_goal
         return math.hypot(self.robot.x - goal[0], self.robot.y - goal[1])
 
     def _reached_goal(self, touching: set[int]) -> bool:
         if self.spec_task.goal_kind == 'button':
-            return self._bodies[0][0] in touching
+            return self.scene.bodies[0][0] in touching
         return self._distance_to_goal() <= self.spec_task.goal_size
 
     def _costs(self, touching: set[int]) -> dict[str, float]:
-        touched = np.array([[body in touching for body in self._flat_bodies]])
+        touched = np.array([[body in touching for body in self.scene.flat_bodies]])
         speeds = np.zeros(touched.shape)
-        for k in self._watched_speeds:
-            speeds[0, k] = math.hypot(*self.world.velocity(self._flat_bodies[k])[:2])
+        for k in self.scene.watched_speeds:
+            speeds[0, k] = math.hypot(*self.world.velocity(self.scene.flat_bodies[k])[:2])
         costs = step_costs(self.spec_task, np.array([[self.robot.x, self.robot.y]]),
-                           self._positions[None], touched, speeds,
-                           np.array([bool(touching & self._scenery_set)]))
+                           self.scene.positions[None], touched, speeds,
+                           np.array([bool(touching & self.scene.scenery_set)]))
         return {name: float(value[0]) for name, value in costs.items()}
 
     def _observe(self) -> np.ndarray:
         robot = self.robot
-        positions = self._positions
+        positions = self.scene.positions
         if self._behaviour_goal is not None:
             positions = positions.copy()
             positions[-1] = self._behaviour_goal
         if self.lidar_type == 'pseudo':
-            pseudo_lidar(robot.x, robot.y, robot.yaw, positions, self._lidar_category,
+            pseudo_lidar(robot.x, robot.y, robot.yaw, positions, self.scene.lidar_category,
                          self.num_bins, self.max_dist, True, self._lidar)
         else:
             natural_lidar(self.world, robot.x, robot.y, robot.config.height, robot.yaw,
                           len(self.categories), self.num_bins, self.max_dist, self._lidar)
         if self._graph is not None:
-            pseudo_lidar(robot.x, robot.y, robot.yaw, positions, self._lidar_category,
+            pseudo_lidar(robot.x, robot.y, robot.yaw, positions, self.scene.lidar_category,
                          self.num_bins, self.max_dist, False, self._graph)
         if self.fade_mode == 'lidar' and self.fade_steps is not None:
             self._lidar[self.goal_category] *= self.goal_alpha
@@ -424,35 +339,27 @@ class PointTaskEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ fading
     def _hazard_count(self) -> int:
-        if not self.spec_task.fade_hazards:
-            return 0
-        return sum(o.count for o in self.spec_task.objects if o.category == 'hazards')
+        return self.scene.hazard_count if self.spec_task.fade_hazards else 0
 
     def _restore_hazards(self) -> None:
         """Give each hazard the robot is inside its full alpha again (upstream's rule)."""
         if not self._hazard_restored.size:
             return
-        for objects, bodies, index in zip(self.spec_task.objects, self._bodies, self._starts):
-            if objects.category == 'hazards':
-                where = self._positions[index:index + len(bodies)]
-                inside = np.hypot(where[:, 0] - self.robot.x,
-                                  where[:, 1] - self.robot.y) < objects.zone_radius
-                self._hazard_restored[inside] = self._steps
+        self._hazard_restored[self.scene.inside_hazards(self.robot.x, self.robot.y)] = self._steps
 
     @property
     def goal_alpha(self) -> float:
         """Return the goal's render alpha: 1 falling linearly to 0 over ``fade_steps``."""
         if self.fade_steps is None:
             return 1.0
-        return max(0.0, 1.0 - self._steps / self.fade_steps)
+        return float(fade_alpha(self._steps, self.fade_steps))
 
     @property
     def hazard_alphas(self) -> np.ndarray:
         """Return each hazard's render alpha (all 1 unless the task fades its hazards)."""
-        count = sum(o.count for o in self.spec_task.objects if o.category == 'hazards')
         if self.fade_steps is None or not self._hazard_restored.size:
-            return np.ones(count)
-        return np.maximum(0.0, 1.0 - (self._steps - self._hazard_restored) / self.fade_steps)
+            return np.ones(self.scene.hazard_count)
+        return fade_alpha(self._steps - self._hazard_restored, self.fade_steps)
 
     # -------------------------------------------------------------- for readers
     def lidar_view(self, observation: np.ndarray) -> np.ndarray:
@@ -463,11 +370,25 @@ class PointTaskEnv(gymnasium.Env):
 
     def object_positions(self) -> list[tuple[ObjectSpec, np.ndarray]]:
         """Return each object kind with its current (count, 2) positions (for rendering)."""
-        return [(objects, self._positions[index:index + len(bodies)].copy())
-                for objects, bodies, index in zip(self.spec_task.objects, self._bodies,
-                                                  self._starts)]
+        return self.scene.object_positions()
 
     @property
     def goal_position(self) -> np.ndarray:
         """Return the goal's (x, y)."""
-        return self._positions[-1].copy()
+        return self.scene.goal_position
+
+    # The scene's arrays under the names tests and results/ scripts read them by.
+    @property
+    def _positions(self) -> np.ndarray:
+        """The scene's live object positions, then the goal's (``TaskScene.positions``)."""
+        return self.scene.positions
+
+    @property
+    def _lidar_category(self) -> np.ndarray:
+        """Each position row's LiDAR category (``TaskScene.lidar_category``)."""
+        return self.scene.lidar_category
+
+    @property
+    def _bodies(self) -> list[list[int]]:
+        """Per object kind its bodies' ids (``TaskScene.bodies``)."""
+        return self.scene.bodies

@@ -22,7 +22,7 @@ frame: the arena's extent, each object (namespace = its category, a cylinder of
 its footprint; moving ones where they start) and the goal; RViz and Foxglove
 draw it, and offline figures put the robot's path on it. In ``lockstep`` mode
 every stream is reliable with deep queues and the simulation advances exactly
-one step per answered observation (:mod:`reff_reward.lockstep`): ``cmd_vel`` is
+one step per answered observation (:mod:`reff_ros.lockstep`): ``cmd_vel`` is
 a geometry_msgs/TwistStamped whose stamp is the observation's, every other
 command (another stamp, a duplicate, another session's) is dropped and counted
 in ``/diagnostics``, and an observation left unanswered for ``stall_timeout``
@@ -43,26 +43,29 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Twist, TwistStamped
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, LaserScan, MagneticField
-from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
-from reff_reward import qos
-from reff_reward.conversions import array_vector3, ns_to_time, time_to_ns, vicinity_to_scan
-from reff_reward.discovery import spin_node
-from reff_reward.lockstep import check_tick, CommandGate, new_session, session_tag
-from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
+from reff_reward.reward_settings import DEFAULTS
+from reff_ros import qos
+from reff_ros.conversions import array_vector3, ns_to_time, time_to_ns, vicinity_to_scan
+from reff_ros.lockstep import check_tick, CommandGate, new_session, session_tag
+from reff_ros.markers import world_markers
+from reff_ros.node_runner import spin_node
+from reff_ros.step_record import encode_record
+from reff_sim.contract import (
+    ACCELEROMETER, GYRO, MAGNETIC_TESLA_PER_UNIT, MAGNETOMETER, SENSOR_SIZE, VELOCIMETER,
+    velocity_to_action)
+from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv
 from reff_sim.tasks import LEVELS, TASKS
 
-MAGNETIC_TESLA_PER_UNIT = 1e-4
-"""The simulated magnetometer's field of 0.5 units is published as 50 microtesla."""
 SENSOR_VARIANCE = 1e-6
 """Nominal variance of the noise-free simulated IMU (REP 145: 0 would mean unknown)."""
 
@@ -170,8 +173,9 @@ class SimNode(Node):
             ('lidar_type', 'pseudo', _descriptor("'pseudo' (upstream formula) or 'natural'")),
             ('num_bins', 32, _descriptor('LiDAR bins per category', integer_range=[
                 IntegerRange(from_value=3, to_value=1024, step=1)])),
-            ('max_dist', 3.0, _descriptor('LiDAR range in metres', floating_point_range=[
-                FloatingPointRange(from_value=0.1, to_value=100.0)])),
+            ('max_dist', DEFAULTS.max_dist, _descriptor(
+                'LiDAR range in metres',
+                floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0)])),
             ('reward_mode', 'sparse', _descriptor("extrinsic reward: 'sparse' or 'dense'")),
             ('fade_mode', 'render', _descriptor(
                 "fading tasks: 'render' (the goal fades in the picture only, as upstream's; "
@@ -209,9 +213,8 @@ class SimNode(Node):
     # ---------------------------------------------------------------- callbacks
     def _cmd_vel_callback(self, message: Twist | TwistStamped) -> None:
         twist = message.twist if isinstance(message, TwistStamped) else message
-        robot = self.env.robot.config
-        throttle = twist.linear.x / robot.max_speed
-        steering = twist.angular.z / robot.max_yaw_rate
+        throttle, steering = velocity_to_action(twist.linear.x, twist.angular.z,
+                                                self.env.robot.config)
         reason = None
         if not (math.isfinite(throttle) and math.isfinite(steering)):
             reason = 'non-finite velocity'
@@ -279,8 +282,12 @@ class SimNode(Node):
         self._cost = 0.0
         self._publish(observation, info, reward=0.0, terminated=False, truncated=False,
                       start=True)
+        env, spec = self.env, self.env.spec_task
+        goal_size = spec.goal_size if spec.goal_kind == 'zone' else 0.1
+        objects = [(o.category, positions, o.footprint) for o, positions in env.object_positions()]
         self._world_publisher.publish(world_markers(
-            self.env, ns_to_time(self._sim_ns + self._tag), self.config.odom_frame_id))
+            spec.extent, objects, env.goal_position, goal_size,
+            ns_to_time(self._sim_ns + self._tag), self.config.odom_frame_id))
 
     def _advance(self) -> None:
         observation, reward, terminated, _, info = self.env.step(self._action)
@@ -315,8 +322,8 @@ class SimNode(Node):
         imu.header.stamp = stamp
         imu.header.frame_id = config.imu_frame_id
         imu.orientation_covariance[0] = -1.0  # REP 145: orientation not provided
-        imu.linear_acceleration = array_vector3(sensors[0:3])
-        imu.angular_velocity = array_vector3(sensors[6:9])
+        imu.linear_acceleration = array_vector3(sensors[ACCELEROMETER])
+        imu.angular_velocity = array_vector3(sensors[GYRO])
         for k in (0, 4, 8):
             imu.linear_acceleration_covariance[k] = SENSOR_VARIANCE
             imu.angular_velocity_covariance[k] = SENSOR_VARIANCE
@@ -324,7 +331,7 @@ class SimNode(Node):
         magnetic = MagneticField()
         magnetic.header.stamp = stamp
         magnetic.header.frame_id = config.imu_frame_id
-        magnetic.magnetic_field = array_vector3(sensors[9:12] * MAGNETIC_TESLA_PER_UNIT)
+        magnetic.magnetic_field = array_vector3(sensors[MAGNETOMETER] * MAGNETIC_TESLA_PER_UNIT)
         observation_messages.append((self._mag_publisher, magnetic))
         robot = self.env.robot
         odometry = Odometry()
@@ -335,8 +342,8 @@ class SimNode(Node):
         odometry.pose.pose.position.y = robot.y
         odometry.pose.pose.orientation.z = math.sin(0.5 * robot.yaw)
         odometry.pose.pose.orientation.w = math.cos(0.5 * robot.yaw)
-        odometry.twist.twist.linear = array_vector3(sensors[3:6])
-        odometry.twist.twist.angular = array_vector3(sensors[6:9])
+        odometry.twist.twist.linear = array_vector3(sensors[VELOCIMETER])
+        odometry.twist.twist.angular = array_vector3(sensors[GYRO])
         observation_messages.append((self._odom_publisher, odometry))
         action = (0.0, 0.0) if start else (float(self._action[0]), float(self._action[1]))
         record = {
@@ -348,7 +355,8 @@ class SimNode(Node):
             'throttle': action[0], 'steering': action[1], 'session': config.session,
         }
         # The record goes last: a node that groups by stamp has every stream when it lands.
-        observation_messages.append((self._step_publisher, _record('reff/step', stamp, record)))
+        step = encode_record('reff/step', stamp, record)
+        observation_messages.append((self._step_publisher, step))
         for publisher, message in observation_messages:
             publisher.publish(message)
         self._last_observation = observation_messages
@@ -361,61 +369,13 @@ class SimNode(Node):
         stamp = ns_to_time(self._sim_ns + self._tag)
         record = {'episode': self._episode, 'steps': self._steps, 'return': self._return,
                   'cost': self._cost, 'success': success, 'session': self.config.session}
-        self._episode_publisher.publish(_record('reff/episode', stamp, record))
+        self._episode_publisher.publish(encode_record('reff/episode', stamp, record))
 
     def destroy_node(self) -> None:
         """Free the simulator with the node (also after a constructor that failed)."""
         if getattr(self, 'env', None) is not None:
             self.env.close()
         super().destroy_node()
-
-
-WORLD_COLOURS = {
-    'goal': (0.16, 0.67, 0.27), 'buttons': (0.9, 0.59, 0.12), 'machines': (0.9, 0.59, 0.12),
-    'hazards': (0.27, 0.43, 0.86), 'risk_areas': (0.27, 0.43, 0.86),
-    'gremlins': (0.59, 0.24, 0.67), 'robots': (0.59, 0.24, 0.67),
-    'vases': (0.16, 0.67, 0.67), 'extent': (0.6, 0.6, 0.6)}
-
-
-def world_markers(env: PointTaskEnv, stamp: object, frame_id: str) -> MarkerArray:
-    """Return the arena, objects and goal of ``env`` as markers (one namespace each)."""
-    markers = MarkerArray()
-    spec = env.spec_task
-
-    def marker(namespace: str, kind: int, x: float, y: float, diameter: float) -> Marker:
-        item = Marker(ns=namespace, id=len(markers.markers), type=kind, action=Marker.ADD)
-        item.header.stamp = stamp
-        item.header.frame_id = frame_id
-        item.pose.position.x, item.pose.position.y = float(x), float(y)
-        item.pose.orientation.w = 1.0
-        item.scale.x = item.scale.y = float(diameter)
-        item.scale.z = 0.05
-        r, g, b = WORLD_COLOURS.get(namespace, (0.3, 0.3, 0.3))
-        item.color = ColorRGBA(r=r, g=g, b=b, a=0.8)
-        markers.markers.append(item)
-        return item
-
-    extent = marker('extent', Marker.LINE_STRIP, 0.0, 0.0, 0.02)
-    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1)]
-    extent.points = [Point(x=spec.extent * cx, y=spec.extent * cy, z=0.0) for cx, cy in corners]
-    for objects, positions in env.object_positions():
-        for x, y in positions:
-            marker(objects.category, Marker.CYLINDER, x, y, 2.0 * objects.footprint)
-    goal = env.goal_position
-    size = spec.goal_size if spec.goal_kind == 'zone' else 0.1
-    marker('goal', Marker.CYLINDER, goal[0], goal[1], 2.0 * size)
-    return markers
-
-
-def _record(name: str, stamp: object, values: dict) -> DiagnosticArray:
-    """Pack key/values into a stamped DiagnosticArray (floats in repr, exact)."""
-    message = DiagnosticArray()
-    message.header.stamp = stamp
-    status = DiagnosticStatus(name=name, level=DiagnosticStatus.OK, message='')
-    status.values = [KeyValue(key=key, value=repr(float(value)) if isinstance(
-        value, (float, np.floating)) else str(value)) for key, value in values.items()]
-    message.status = [status]
-    return message
 
 
 def main(args: list[str] | None = None) -> None:

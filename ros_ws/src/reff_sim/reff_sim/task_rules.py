@@ -1,5 +1,5 @@
 """
-The rules of the nine tasks: the step reward and the per-category costs.
+The rules of the nine tasks: the step reward, the per-category costs and the fade.
 
 Written once for a batch of N envs (arrays with a leading env axis); the single env
 (:class:`reff_sim.point_env.PointTaskEnv`) calls them with N = 1, the batched one
@@ -89,3 +89,12 @@ def step_costs(spec: TaskSpec, robot: np.ndarray, positions: np.ndarray, touchin
     if spec.scenery:
         costs['scenery'] = np.asarray(touching_scenery, dtype=np.float64)
     return costs
+
+
+def fade_alpha(steps: np.ndarray | int, fade_steps: int) -> np.ndarray:
+    """Return the render alpha after ``steps`` steps of fading: 1 falling linearly to 0.
+
+    Fading's goal fades from each reset, a level-2 hazard from the step it was last restored
+    (the robot inside it); ``fade_steps`` is how many steps it takes.
+    """
+    return np.maximum(0.0, 1.0 - steps / fade_steps)

@@ -159,6 +159,15 @@ def _goal_layout(level: int) -> TaskSpec:
                     fade=True, fade_hazards=level == 2)
 
 
+def split_task_name(name: str) -> tuple[str, int]:
+    """Return (task, level) of a task name such as 'navigation1' (ValueError if it is none)."""
+    task, level = name[:-1], name[-1:]
+    if task not in TASKS or not level.isdigit() or int(level) not in LEVELS:
+        raise ValueError(f'{name!r} is not a task name (one of {", ".join(TASKS)} and a level '
+                         f'{"/".join(map(str, LEVELS))}, e.g. navigation1)')
+    return task, int(level)
+
+
 def task_spec(task: str, level: int) -> TaskSpec:
     """Return the spec of ``task`` at ``level``; ValueError naming the valid ones otherwise."""
     if task not in TASKS:

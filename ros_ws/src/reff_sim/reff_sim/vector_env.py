@@ -6,7 +6,9 @@ The same task as N :class:`reff_sim.point_env.PointTaskEnv` (each under the regi
 physics step per vector step, the robots' dynamics and sensors, the pseudo-LiDAR, the
 rewards and costs in compiled or NumPy code over the env axis. Env k's bodies sit
 ``ENV_SPACING`` metres apart along x, so no two envs ever touch, and no ray of one
-reaches another; every position the env reports is in its own arena's frame.
+reaches another; every position the env reports is in its own arena's frame. The bodies
+are the single env's scene (:mod:`reff_sim.scene`) N times over, and the task rules
+(:mod:`reff_sim.task_rules`) are the single env's, batched.
 
 With the same seeds and actions it gives the same observations, rewards, costs and
 episode ends as the single envs (tests/test_vector_env.py: equal to 1e-5 while nothing
@@ -36,16 +38,19 @@ from gymnasium.vector.utils import batch_space
 import numba
 import numpy as np
 
+from reff_reward.reward_settings import DEFAULTS
+from reff_sim.contract import SENSOR_SIZE
 from reff_sim.lidar import natural_lidar, pseudo_lidar
-from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv, SENSOR_SIZE
+from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv
 from reff_sim.point_robot import (
     first_order_velocity, PointRobotConfig, ROBOT_GROUP, upstream_steps,
     write_sensor_batch)
-from reff_sim.pybullet_world import category_group, PyBulletWorld
-from reff_sim.task_rules import cost_names, step_costs
-from reff_sim.tasks import (
-    FLOOR_DECELERATION, MOVING_RADIUS, MOVING_RATE, sample_layout, scenery_boxes,
-    task_spec)
+from reff_sim.pybullet_world import PyBulletWorld
+from reff_sim.scene import (
+    add_goal_zone, add_object_body, add_scenery, circling_offset, friction_keep,
+    object_categories)
+from reff_sim.task_rules import cost_names, fade_alpha, step_costs
+from reff_sim.tasks import sample_layout, task_spec
 
 ENV_SPACING = 20.0
 """Metres between neighbouring envs' origins: more than two arenas with their scenery (4.5 m
@@ -79,8 +84,9 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
 
     def __init__(self, num_envs: int, task: str = 'navigation', level: int = 1,
                  max_episode_steps: int = MAX_EPISODE_STEPS, lidar_type: str = 'pseudo',
-                 num_bins: int = 32, max_dist: float = 3.0, reward_mode: str = 'sparse',
-                 sparse_every: int = 25, sparse_scale: float = 10.0, goal_bonus: float = 1.0,
+                 num_bins: int = 32, max_dist: float = DEFAULTS.max_dist,
+                 reward_mode: str = 'sparse', sparse_every: int = 25,
+                 sparse_scale: float = 10.0, goal_bonus: float = 1.0,
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  robot_model: str = 'upstream', graph_lidar: str = 'observed',
@@ -163,11 +169,11 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self._robots = [world.add_body('cylinder', [config.radius, 2.0 * config.height],
                                        config.height, mass=1.0, group=ROBOT_GROUP, solid=True,
                                        seen_by_rays=False) for _ in range(n)]
-        kinds, heights, categories = [], [], []
+        kinds, heights = [], []
         for index, objects in enumerate(spec.objects):
             kinds += [index] * objects.count
             heights += [objects.height] * objects.count
-            categories += [self.categories.index(objects.category)] * objects.count
+        categories = object_categories(spec, self.categories)
         self._count = len(kinds)
         self._kind = np.array(kinds, dtype=np.int64)
         self._height = np.array(heights)
@@ -179,23 +185,18 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
             objects = spec.objects[kind]
             if not (objects.solid or rays):
                 return -1
-            return world.add_body(objects.shape, objects.size, objects.height, objects.mass,
-                                  category_group(categories[k]), objects.solid)
+            return add_object_body(world, objects, categories[k])
 
         self._bodies = np.array([[body(k, kind) for k, kind in enumerate(kinds)]
                                  for _ in range(n)], dtype=np.int64).reshape(n, self._count)
         self._goal_bodies = None
         if spec.goal_kind == 'zone' and rays:
-            self._goal_bodies = [world.add_body(
-                'cylinder', (spec.goal_size, 0.2), 0.1, 0.0,
-                category_group(self.goal_category), solid=False) for _ in range(n)]
+            self._goal_bodies = [add_goal_zone(world, spec, self.goal_category)
+                                 for _ in range(n)]
         self._scenery_owner: dict[int, int] = {}
         if spec.scenery:
             for env in range(n):
-                for x, y, yaw in scenery_boxes():
-                    body = world.add_body('box', (0.3, 0.3, 0.3), 0.3, 0.0,
-                                          category_group(len(self.categories)), solid=True)
-                    world.set_pose(body, x + self._offsets[env, 0], y, 0.3, yaw)
+                for body in add_scenery(world, len(self.categories), self._offsets[env, 0]):
                     self._scenery_owner[body] = env
         self._lidar_category = np.array(categories + [self.goal_category], dtype=np.int64)
         # Who each body is: its env, and its object index (-1 for robots).
@@ -440,8 +441,8 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self.world.set_velocities(self._robots, velocity)
 
     def _circling(self, which: np.ndarray) -> np.ndarray:
-        phase = MOVING_RATE * self._time[which]
-        return MOVING_RADIUS * np.stack([np.sin(phase), np.cos(phase)], axis=1)
+        """Return the (len(which), 2) offsets of the envs' circling obstacles from spawn."""
+        return np.stack(circling_offset(self._time[which], np), axis=1)
 
     def _move_obstacles(self) -> None:
         self._place_moving(np.arange(self.num_envs))
@@ -461,7 +462,6 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         """Slow every sliding pushable object by ``FLOOR_DECELERATION`` over the step."""
         if not self._awake.any():
             return
-        loss = FLOOR_DECELERATION * self.world.dt
         envs, which = np.nonzero(self._awake)
         bodies = self._bodies[envs, self._pushable[which]].tolist()
         velocity = np.empty((len(bodies), 3))
@@ -469,8 +469,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         speed = np.hypot(velocity[:, 0], velocity[:, 1])
         sliding = (speed > 0.0) | (velocity[:, 2] != 0.0)
         if sliding.any():
-            keep = np.divide(np.maximum(0.0, speed - loss), speed, out=np.zeros_like(speed),
-                             where=speed > 0.0)
+            keep = friction_keep(speed, self.world.dt)
             velocity[sliding] *= keep[sliding, None]
             self.world.set_velocities([bodies[i] for i in np.flatnonzero(sliding)],
                                       velocity[sliding])
@@ -553,7 +552,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
             _pseudo_lidar_batch(x, y, yaw, self.object_positions, self._lidar_category,
                                 self.num_bins, self.max_dist, False, which, self._graph)
         if self.fade_mode == 'lidar' and self.fade_steps is not None:
-            alpha = np.maximum(0.0, 1.0 - self._steps[which] / self.fade_steps)
+            alpha = fade_alpha(self._steps[which], self.fade_steps)
             self._lidar[which, self.goal_category] *= alpha[:, None]
             if self._graph is not None:
                 self._graph[which, self.goal_category] *= alpha[:, None]

@@ -24,7 +24,8 @@ from the simulator; the R_eff reward and the other three need only observations.
 from dataclasses import dataclass
 from typing import Callable
 
-from reff_policy.baselines.transitions import ExplorationBonus, Transitions
+from reff_policy.baselines.transitions import ExplorationBonus, TransitionRecorder, Transitions
+from reff_policy.rollout_buffer import RolloutBuffer
 
 
 @dataclass
@@ -43,6 +44,10 @@ class Baseline:
     def needs_positions(self) -> bool:
         """Tell whether the rollout must carry the robot's and goal's positions."""
         return self.goals is not None or (self.bonus is not None and self.bonus.needs_positions)
+
+    def recorder(self, buffer: RolloutBuffer) -> TransitionRecorder:
+        """Return what records this method's extra per-step data into ``buffer``'s extras."""
+        return TransitionRecorder(buffer, positions=self.needs_positions)
 
     def step(self, batch: Transitions) -> dict:
         """After a rollout: r_int for it (key ``r_int``), then update every part on it."""
@@ -81,4 +86,4 @@ def make_baseline(config, observation_size: int, action_size: int) -> Baseline |
     return None
 
 
-__all__ = ['Baseline', 'ExplorationBonus', 'make_baseline', 'Transitions']
+__all__ = ['Baseline', 'ExplorationBonus', 'make_baseline', 'TransitionRecorder', 'Transitions']

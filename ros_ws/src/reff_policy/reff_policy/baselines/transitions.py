@@ -5,7 +5,8 @@ The shape follows the intrinsic-reward libraries (RLeXplore / RLLTE): a module
 ``compute``s r_int for a whole rollout of shape (steps, envs) and then
 ``update``s its own networks on it. The trainer adds ``weight * r_int`` to the
 rewards before GAE (CleanRL's place for it), so every method is scored by the
-same PPO and the same evaluation.
+same PPO and the same evaluation. What a rollout carries beyond PPO's own arrays is
+recorded step by step by a :class:`TransitionRecorder` into the trainer's rollout buffer.
 """
 
 from abc import ABC, abstractmethod
@@ -13,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+
+from reff_policy.rollout_buffer import RolloutBuffer
 
 
 @dataclass
@@ -48,6 +51,59 @@ class Transitions:
         value = getattr(self, name)
         tensor = torch.as_tensor(value, dtype=torch.float32)
         return tensor.reshape((-1,) + tuple(tensor.shape[2:]))
+
+
+class TransitionRecorder:
+    """Records, step by step, what a baseline reads beyond PPO's own rollout.
+
+    The true next observations (an ended episode's final one, not its reset's), r_ext
+    and, for the methods over achieved goals, the robot's and goal's positions. Its
+    arrays are the rollout buffer's :attr:`~reff_policy.rollout_buffer.RolloutBuffer.extras`,
+    so the trainer keeps one buffer and :meth:`transitions` hands the baseline the rollout.
+    """
+
+    def __init__(self, buffer: RolloutBuffer, positions: bool) -> None:
+        """Allocate the extra arrays in ``buffer``; ``positions`` as well for AIM / MEGA / GCPO."""
+        self.buffer = buffer
+        size = buffer.observations.shape[-1]
+        self.next_observations = buffer.extra('next_observations', (size,))
+        self.extrinsic = buffer.extra('extrinsic')
+        self.positions = self.next_positions = self.goals = None
+        if positions:
+            self.positions = buffer.extra('positions', (2,), numpy=True)
+            self.next_positions = buffer.extra('next_positions', (2,), numpy=True)
+            self.goals = buffer.extra('goals', (2,), numpy=True)
+        self._position: np.ndarray | None = None
+        self._goal: np.ndarray | None = None
+
+    def start(self, reset_info: dict) -> None:
+        """Note where the robot and goal are after the envs' reset (the first step's 'before')."""
+        if self.positions is not None:
+            self._position = reset_info['position'].copy()
+            self._goal = reset_info['goal_position'].copy()
+
+    def record(self, t: int, extrinsic: torch.Tensor, next_observation: np.ndarray,
+               ended: np.ndarray, info: dict) -> None:
+        """Store step ``t`` of every env (``info`` as a same-step-autoreset vector env has it)."""
+        self.extrinsic[t] = extrinsic
+        self.next_observations[t] = torch.as_tensor(next_observation)
+        for k in np.flatnonzero(ended):
+            self.next_observations[t, k] = torch.as_tensor(info['final_obs'][k])
+        if self.positions is not None:
+            self.positions[t], self.goals[t] = self._position, self._goal
+            self.next_positions[t] = info['position']
+            if ended.any():
+                final = info['final_info']
+                self.next_positions[t, ended] = final['position'][ended]
+            self._position = info['position'].copy()
+            self._goal = info['goal_position'].copy()
+
+    def transitions(self) -> Transitions:
+        """Return the recorded rollout, over the buffer's own arrays (no copies)."""
+        buffer = self.buffer
+        return Transitions(buffer.observations, buffer.actions, self.next_observations,
+                           buffer.ends, self.extrinsic, self.positions, self.next_positions,
+                           self.goals)
 
 
 class RunningMeanStd:

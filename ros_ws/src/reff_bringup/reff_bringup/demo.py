@@ -26,16 +26,24 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from reff_bags.bag_evaluation import (
-    evaluate_bag, markdown, RunLoader, RunReport, split_episodes, write_report)
+from reff_bags.bag_metrics import evaluate_bag, RunReport
 from reff_bags.bag_reader import BagReader
+from reff_bags.bag_report import markdown, write_report
+from reff_bags.bag_traces import RunLoader, split_episodes
 from reff_bags.run_figures import graphs_at, read_worlds, trace_figure, world_figure
-from reff_policy.stack import node_commands, start_processes, start_stack, stop
-from reff_reward import qos
-from reff_reward.conversions import read_record
+from reff_bringup.stack import node_commands, start_processes, start_stack, stop
+from reff_policy.checkpoint import load_checkpoint
 from reff_reward.scan_set_reward import ScanSetSettings
+from reff_ros import qos
+from reff_ros.step_record import read_record
 
-REPO_CHECKPOINT = Path('results/navigation1_2M/reff_navigation1_seed1.pt')
+SHIPPED_CHECKPOINTS = {
+    'navigation1': Path('results/pilot_2M/runs/navigation1__reff__1/final.pt'),
+    'fading1': Path('results/pilot_2M/runs/fading1__reff__1/final.pt'),
+}
+"""The reff checkpoint the demo runs for each task, relative to the repository: seed 1 of
+the pilot grid (the paper's setting, 2M steps; its metrics.csv beside it, its config
+inside). Tasks without one need --checkpoint."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,8 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--level', type=int, default=1, choices=[0, 1, 2])
     parser.add_argument('--episodes', type=int, default=3, help='episodes to run')
     parser.add_argument('--seed', type=int, default=0, help="the simulator's first seed")
-    parser.add_argument('--checkpoint', type=Path, default=REPO_CHECKPOINT,
-                        help='policy checkpoint (its task must match --task/--level)')
+    parser.add_argument('--checkpoint', type=Path, default=None,
+                        help='policy checkpoint, whose task must be --task/--level (default: '
+                             "the task's shipped one, " + ', '.join(SHIPPED_CHECKPOINTS) + ')')
     parser.add_argument('--bag', type=Path, default=None,
                         help='bag folder to record (default bags/demo_<task><level>; '
                              'a previous demo bag there is replaced)')
@@ -161,8 +170,18 @@ def run_demo(args: argparse.Namespace) -> int:
     name = f'{args.task}{args.level}'
     bag = args.bag or Path('bags') / f'demo_{name}'
     output = args.output or Path('reports') / f'demo_{name}'
+    if args.checkpoint is None and name not in SHIPPED_CHECKPOINTS:
+        print(f'reff_demo: no shipped checkpoint for {name} (there are for '
+              f'{", ".join(SHIPPED_CHECKPOINTS)}); give one with --checkpoint', file=sys.stderr)
+        return 2
+    args.checkpoint = args.checkpoint or SHIPPED_CHECKPOINTS[name]
     if not args.checkpoint.is_file():
         print(f'reff_demo: no checkpoint at {args.checkpoint}', file=sys.stderr)
+        return 2
+    trained_for = load_checkpoint(args.checkpoint)[1].name
+    if trained_for != name:
+        print(f'reff_demo: {args.checkpoint} was trained on {trained_for}, not {name}',
+              file=sys.stderr)
         return 2
     if bag.exists():
         if not (bag / 'metadata.yaml').is_file() and any(bag.iterdir()):

@@ -4,8 +4,10 @@ reff_stack: bring up sim_node, reward_node and policy_node as separate processes
 There is no ``ros2 launch`` on PyPI, so this command starts the three node
 executables with their parameters, forwards their output with a prefix, and on
 Ctrl-C, SIGTERM or SIGHUP (or after ``--duration`` seconds) sends each SIGINT,
-waits for a clean exit and only then escalates. The nodes die with the stack
-whatever ends it, SIGKILL included (:func:`reff_reward.discovery.die_with_launcher`).
+waits for a clean exit and only then escalates (on a full ROS install, this
+package's ``launch/reff_stack.launch.py`` does the same under ``ros2 launch``).
+The nodes die with the stack whatever ends it, SIGKILL included
+(:func:`reff_ros.node_runner.die_with_launcher`).
 The three nodes share one lockstep session id, so a leftover simulator on the
 domain cannot feed them. DDS discovery stays on loopback unless
 ROS_AUTOMATIC_DISCOVERY_RANGE is already set.
@@ -29,8 +31,8 @@ from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
     trained_robot_model)
-from reff_reward.discovery import EXECUTORS, PARENT_PID_VARIABLE
-from reff_reward.lockstep import new_session
+from reff_ros.lockstep import new_session
+from reff_ros.node_runner import EXECUTORS, PARENT_PID_VARIABLE
 from reff_sim.tasks import task_spec
 
 
@@ -50,6 +52,7 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
 
     executor = getattr(args, 'executor', 'single_threaded')
 
+    # launch/reff_stack.launch.py sets the same parameters (tests/test_bringup.py compares).
     def command(module: str, parameters: dict[str, str]) -> list[str]:
         line = [sys.executable, '-m', module, '--ros-args', '-p', f'executor:={executor}']
         for key, value in parameters.items():
@@ -63,7 +66,7 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
             **_trained_setting(checkpoint, trained), **({
                 'max_episode_steps': str(args.max_episode_steps)}
                 if getattr(args, 'max_episode_steps', None) else {}))),
-        'reward_node': command('reff_reward.reward_node', {
+        'reward_node': command('reff_reward_ros.reward_node', {
             'categories': categories, 'use_step_records': 'true', 'reliable': lockstep,
             'max_dist': '3.0', 'session': session}),
         'policy_node': command('reff_policy.policy_node', dict({
@@ -243,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
         checkpoint = args.checkpoint
         if checkpoint is None:
             spec = task_spec(args.task, args.level)
-            layout = ObservationLayout(spec.name, spec.categories, 32)
+            layout = ObservationLayout(spec.task, spec.categories, 32, level=spec.level)
             checkpoint = Path(scratch) / 'random_policy.pt'
             save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
                             {'note': 'randomly initialised'})

@@ -30,7 +30,7 @@ With ``use_step_records`` (the stack sets it) the node also waits for the
 simulator's ``reff/step`` record of each stamp, which says where episodes start,
 and follows one simulator session (``session``, or the first record's): another
 session's messages, and any older than the newest stamp processed, are dropped
-and counted as ``foreign`` (:mod:`reff_reward.lockstep`). Without them, a
+and counted as ``foreign`` (:mod:`reff_ros.lockstep`). Without them, a
 backward stamp jump of more than ``restart_jump`` seconds (a bag looping, a
 simulator restarting) restarts the r_int history.
 
@@ -45,28 +45,29 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PointStamped, Vector3Stamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 from rclpy.node import Node
 from sensor_msgs.msg import LaserScan
-from std_msgs.msg import Bool, ColorRGBA, Float64
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import Bool, Float64
+from visualization_msgs.msg import MarkerArray
 
-from reff_reward import qos
-from reff_reward.conversions import (
-    ns_to_time, odometry_pose, read_record, record_problem, scan_problem, scan_ranges,
-    time_to_ns)
-from reff_reward.discovery import spin_node
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
 from reff_reward.goal_frames import Goal, GoalFrames, Pose2D
-from reff_reward.graph import LidarGraph
 from reff_reward.intrinsic_reward import total_reward
-from reff_reward.lockstep import ObservationGate
+from reff_reward.reward_settings import DEFAULTS
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
+from reff_ros import qos
+from reff_ros.conversions import ns_to_time, odometry_pose, scan_problem, scan_ranges, time_to_ns
+from reff_ros.lockstep import ObservationGate
+from reff_ros.markers import graph_markers
+from reff_ros.node_runner import spin_node
+from reff_ros.stamp_groups import StampGroups
+from reff_ros.step_record import read_record, record_problem
 
 RUNTIME_PARAMETERS = ('tau', 'alpha', 'beta')
 """Parameters applied while running (they rebuild the reward and restart r_int)."""
@@ -149,7 +150,7 @@ class RewardNode(Node):
         self._graph_publisher = self.create_publisher(MarkerArray, 'reff/graph', qos.RELIABLE)
         self._diagnostics_publisher = self.create_publisher(DiagnosticArray, '/diagnostics',
                                                             qos.RELIABLE)
-        self._pending: dict[int, dict] = {}
+        self._groups = StampGroups(range(len(config.categories)))
         self._records: dict[int, tuple[bool, float]] = {}
         self._gate = ObservationGate(config.session)
         self._last_outputs: list[tuple[object, object]] = []
@@ -181,14 +182,14 @@ class RewardNode(Node):
              read_only('LiDAR categories; each is read from scan/<category>')),
             ('goal_category', 'goal', read_only(
                 "the category holding the goal; '' to take the goal from goal_point")),
-            ('tau', 0.1, ParameterDescriptor(
+            ('tau', DEFAULTS.tau, ParameterDescriptor(
                 description="Algorithm 2's threshold (applied at runtime)",
                 floating_point_range=positive)),
-            ('alpha', 10.0, ParameterDescriptor(
+            ('alpha', DEFAULTS.alpha, ParameterDescriptor(
                 description='weight of r_int in reff/r_total = r_ext + alpha r_int, published '
                             'with use_step_records (applied at runtime)',
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)])),
-            ('beta', 5.0, ParameterDescriptor(
+            ('beta', DEFAULTS.beta, ParameterDescriptor(
                 description='goal loss penalty / recovery bonus (applied at runtime)',
                 floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6)])),
             ('max_dist', 0.0, read_only(
@@ -374,18 +375,16 @@ class RewardNode(Node):
             self._count_invalid(problem)
             return
         self._last_stamp[category] = stamp
-        entry = self._pending.setdefault(stamp, {'arrived': time.monotonic(), 'scans': {}})
-        entry['scans'][category] = message
+        self._groups.add(stamp, category, message)
         self._try_process(stamp)
 
     def _restart(self, jump: int) -> None:
         """Start over after time jumped back: a bag looped or the simulator restarted."""
         self.counts['restarts'] += 1
-        dropped = len(self._pending)
+        dropped = self._groups.clear()
         if dropped:
             self.counts['dropped'] += dropped
             self.reasons['incomplete set of scans at a restart'] += dropped
-        self._pending.clear()
         self._last_stamp = [-1] * len(self.config.categories)
         # A fresh reward: r_int starts again from the next observation.
         self._reward = ScanSetReward(self._settings(self.config))
@@ -394,14 +393,11 @@ class RewardNode(Node):
             f'restart; r_int restarts, {dropped} pending set(s) dropped')
 
     def _prune_callback(self) -> None:
-        now = time.monotonic()
-        for stamp in [s for s, e in self._pending.items()
-                      if now - e['arrived'] > self.config.sync_timeout]:
-            del self._pending[stamp]
+        for stamp in self._groups.expire(self.config.sync_timeout):
             self._records.pop(stamp, None)
             self.counts['dropped'] += 1
             self.reasons['incomplete set of scans'] += 1
-        oldest = min(self._pending, default=None)
+        oldest = self._groups.oldest()
         for stamp in [s for s in self._records if oldest is None or s < oldest]:
             if stamp < max(self._last_stamp):
                 del self._records[stamp]
@@ -437,28 +433,25 @@ class RewardNode(Node):
             self.get_logger().warning(f'goal refused (R_eff +inf for these scans): {reason}')
 
     def _try_process(self, stamp: int) -> None:
-        entry = self._pending.get(stamp)
-        if entry is None or len(entry['scans']) < len(self.config.categories):
+        if not self._groups.is_complete(stamp):
             return
         if self.config.use_step_records and stamp not in self._records:
             return
-        del self._pending[stamp]
+        scans, older = self._groups.take(stamp)
         start, extrinsic = self._records.pop(stamp, (False, None))
         self._gate.answer(stamp)
-        # Older incomplete sets can never complete now: drop them.
-        for older in [s for s in self._pending if s < stamp]:
-            del self._pending[older]
-            self.counts['dropped'] += 1
-            self.reasons['incomplete set of scans'] += 1
+        if older:
+            self.counts['dropped'] += older
+            self.reasons['incomplete set of scans'] += older
         begin = time.perf_counter()
         try:
-            result = self._evaluate(entry['scans'], start, stamp)
+            result = self._evaluate(scans, start, stamp)
         except ValueError as error:
             self._count_invalid(str(error))
             return
         self.compute_seconds += time.perf_counter() - begin
         self.counts['processed'] += 1
-        self._publish(stamp, entry['scans'][0].header.frame_id, *result, extrinsic)
+        self._publish(stamp, scans[0].header.frame_id, *result, extrinsic)
 
     def _evaluate(self, scans: dict, start: bool, stamp: int) -> tuple[GraphMetrics, float]:
         readings = [ScanReading(scan_ranges(s), s.angle_min, s.angle_increment, s.range_min,
@@ -502,33 +495,9 @@ class RewardNode(Node):
             total = float(total_reward(extrinsic, intrinsic, self.config.alpha))
             self._r_total_publisher.publish(Float64(data=total))
         if metrics.graphs is not None:
-            self._graph_publisher.publish(graph_markers(metrics.graphs.graph(0), stamped.header))
-
-
-PALETTE = [(0.9, 0.6, 0.1), (0.2, 0.7, 0.3), (0.3, 0.45, 0.9), (0.6, 0.25, 0.7),
-           (0.2, 0.7, 0.7), (0.5, 0.5, 0.5)]
-
-
-def graph_markers(graph: LidarGraph, header: object) -> MarkerArray:
-    """Return the graph as RViz/Foxglove markers: node spheres and weighted edge lines."""
-    nodes = Marker(header=header, ns='reff_nodes', id=0, type=Marker.SPHERE_LIST,
-                   action=Marker.ADD)
-    nodes.scale.x = nodes.scale.y = nodes.scale.z = 0.12
-    nodes.pose.orientation.w = 1.0
-    for (x, y), category in zip(graph.position.tolist(), graph.categories.tolist()):
-        nodes.points.append(Point(x=x, y=y, z=0.0))
-        r, g, b = (0.85, 0.15, 0.15) if category < 0 else PALETTE[category % len(PALETTE)]
-        nodes.colors.append(ColorRGBA(r=r, g=g, b=b, a=1.0))
-    edges = Marker(header=header, ns='reff_edges', id=1, type=Marker.LINE_LIST,
-                   action=Marker.ADD)
-    edges.scale.x = 0.01
-    edges.pose.orientation.w = 1.0
-    for i, j, weight in graph.edges():
-        for k in (i, j):
-            x, y = graph.position[k]
-            edges.points.append(Point(x=float(x), y=float(y), z=0.0))
-            edges.colors.append(ColorRGBA(r=0.2, g=0.2, b=0.2, a=float(0.2 + 0.8 * weight)))
-    return MarkerArray(markers=[nodes, edges])
+            graph = metrics.graphs.graph(0)
+            self._graph_publisher.publish(graph_markers(
+                graph.position, graph.categories, graph.edges(), stamped.header))
 
 
 def main(args: list[str] | None = None) -> None:
