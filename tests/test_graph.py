@@ -8,6 +8,7 @@ import pytest
 
 from reff_reward.effective_resistance import (
     algebraic_connectivity, effective_resistance, is_connected)
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
 from reff_reward.graph import build_graph, build_graph_batch, GraphConfig
 from reff_reward.scan_model import pseudo_lidar_bearings
 
@@ -184,3 +185,26 @@ def test_bad_goal_category_and_bearings():
 def test_bad_config(kwargs):
     with pytest.raises(ValueError):
         GraphConfig(**kwargs)
+
+
+def test_without_step_4_no_representatives_are_joined_and_the_goal_hangs_off_the_agent():
+    # Figure 23's ablation. Categories: hazards, goal, vases; one object each.
+    vicinity = np.zeros((3, 8))
+    vicinity[0, 0] = 0.5
+    vicinity[1, 2] = 0.7
+    vicinity[2, 4] = 0.6
+    unjoined = GraphConfig(tau=0.1, max_dist=2.0, join_representatives=False)
+    for config, goal_neighbours in ((CONFIG, 3), (unjoined, 1)):
+        graph = build_graph(vicinity, BEARINGS, goal_category=1, config=config)
+        goal = int(np.flatnonzero(graph.categories == 1)[0])
+        assert np.count_nonzero(graph.weights[goal]) == goal_neighbours
+        assert graph.representative.tolist() == [False, True, True, True]
+    # The goal's only edge is the agent's (weight 0.7): R_eff = 1 / 0.7, by either path.
+    batch = build_graph_batch(vicinity[None], BEARINGS, 1, unjoined)
+    assert batch.effective_resistance()[0] == pytest.approx(1 / 0.7, rel=1e-12)
+    core = EffectiveResistanceReward(RewardConfig(('hazards', 'goal', 'vases'), 'goal',
+                                                  graph=unjoined), 1, bearings=BEARINGS)
+    assert core.evaluate(vicinity[None]).resistance[0] == pytest.approx(1 / 0.7, rel=1e-12)
+    joined = EffectiveResistanceReward(RewardConfig(('hazards', 'goal', 'vases'), 'goal',
+                                                    graph=CONFIG), 1, bearings=BEARINGS)
+    assert joined.evaluate(vicinity[None]).resistance[0] < 1 / 0.7 - 0.05

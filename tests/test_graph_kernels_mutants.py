@@ -77,7 +77,7 @@ def graphs(vicinity, bearings, goal, max_dist=3.0, floor=1e-3, override=None):
            'node_of_bin': np.full((envs, categories, bins), 99, dtype=np.int64)}
     bearings = np.broadcast_to(bearings, (categories, bins))
     build_graphs(vicinity, np.cos(bearings), np.sin(bearings), labels, counts, goal,
-                 np.empty((0, 2)) if override is None else override, max_dist, floor,
+                 np.empty((0, 2)) if override is None else override, max_dist, floor, True,
                  out['weights'], out['category'], out['vicinity'], out['bearing'],
                  out['position'], out['representative'], out['node_of_bin'])
     return out

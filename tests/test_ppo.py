@@ -17,7 +17,7 @@ from reff_policy.config import TrainConfig
 from reff_policy.ppo import (
     bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
     normalize, value_loss)
-from reff_policy.train import Trainer
+from reff_policy.train import make_envs, Trainer
 
 
 def test_gae_with_lambda_one_is_the_discounted_return_minus_value():
@@ -320,3 +320,14 @@ def test_any_gymnasium_box_env_trains_for_the_peer_check(tmp_path):
     model, layout, _ = load_checkpoint(trainer.folder / 'final.pt')
     assert layout.size == 3 and model.actor.out_features == 1
     assert trainer.folder.name == 'Pendulum-v1__ppo__1'
+
+
+def test_reff_train_builds_its_reward_without_step_4_when_told():
+    for join in (True, False):
+        config = TrainConfig(task='navigation', level=1, method='reff', num_envs=2,
+                             join_representatives=join)
+        envs = make_envs(config)
+        try:
+            assert envs.reward_core.config.graph.join_representatives is join
+        finally:
+            envs.close()

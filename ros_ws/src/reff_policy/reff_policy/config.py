@@ -93,6 +93,9 @@ class TrainConfig:
     """What reff's graph is built from: 'observed' (the policy's LiDAR, upstream's aliased
     pseudo-LiDAR; the paper's) or 'unaliased' (the same readings without aliasing, each
     object in one bin; ours). The policy observes the aliased LiDAR either way."""
+    join_representatives: bool = True
+    """reff's graph joins the categories' representatives to each other (Algorithm 1's
+    step 4, the paper's); --no-join-representatives leaves it out (Figure 23's ablation)."""
     vector_env: str = 'batched'
     """How the envs are stepped: 'batched' (all in one PyBullet world, as one batch;
     PointTaskVectorEnv) or 'sync' (a SyncVectorEnv of single envs, as before). The same

@@ -99,7 +99,8 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             [make] * config.num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
     if config.method == 'reff':
         envs = EffectiveResistanceRewardVectorWrapper(
-            envs, RewardWeights(alpha=config.alpha, beta=config.beta), tau=config.tau)
+            envs, RewardWeights(alpha=config.alpha, beta=config.beta), tau=config.tau,
+            join_representatives=config.join_representatives)
     return envs
 
 

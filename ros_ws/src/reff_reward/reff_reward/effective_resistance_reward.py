@@ -68,7 +68,7 @@ _EXTRINSIC_NOT_FINITE = -1
 
 # Slots of the packed parameter vector handed to the compiled step (few arguments
 # keep Numba's per-call dispatch cheap).
-_TAU, _MAX_DIST, _FLOOR, _BETA, _ALPHA, _WRAP, _GOAL, _KAPPA = range(8)
+_TAU, _MAX_DIST, _FLOOR, _BETA, _ALPHA, _WRAP, _GOAL, _KAPPA, _JOIN = range(9)
 
 
 @numba.njit(cache=True)
@@ -88,7 +88,8 @@ def _reward_step(vicinity, cos_bearing, sin_bearing, params, extrinsic, state,  
     kappa = out[4]
     status = graph_metrics(vicinity, cos_bearing, sin_bearing, int(params[_GOAL]),
                            _NO_OVERRIDE, params[_TAU], params[_WRAP] > 0.0, params[_MAX_DIST],
-                           params[_FLOOR], params[_KAPPA] > 0.0, resistance, visible, kappa)
+                           params[_FLOOR], params[_JOIN] > 0.0, params[_KAPPA] > 0.0,
+                           resistance, visible, kappa)
     if status != VICINITY_OK:
         return status
     intrinsic = out[0]
@@ -157,7 +158,7 @@ class EffectiveResistanceReward:
             graph.tau, graph.max_dist, graph.weight_floor, config.weights.beta,
             config.weights.alpha, float(graph.wrap),
             -1.0 if config.goal_index is None else float(config.goal_index),
-            float(config.compute_kappa)])
+            float(config.compute_kappa), float(graph.join_representatives)])
 
     @property
     def num_envs(self) -> int:
@@ -197,7 +198,8 @@ class EffectiveResistanceReward:
         graph = config.graph
         status = graph_metrics(vicinity, self._cos, self._sin, goal, _NO_OVERRIDE, graph.tau,
                                graph.wrap, graph.max_dist, graph.weight_floor,
-                               config.compute_kappa, resistance, visible, kappa)
+                               graph.join_representatives, config.compute_kappa, resistance,
+                               visible, kappa)
         if status != VICINITY_OK:
             # Let the checked path say exactly what is wrong.
             build_graph_batch(vicinity, self.bearings, config.goal_index, config.graph)

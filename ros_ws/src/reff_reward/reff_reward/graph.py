@@ -65,6 +65,9 @@ class GraphConfig:
     """Smallest edge weight, so every weight lies in (0, 1]."""
     wrap: bool = True
     """Bins cover the full circle: a segment may wrap from the last bin to bin 0."""
+    join_representatives: bool = True
+    """Algorithm 1's step 4: the categories' representatives joined to each other (False:
+    the ablation of the paper's Figure 23)."""
 
     def __post_init__(self) -> None:
         check_tau(self.tau)
@@ -232,8 +235,9 @@ def build_graph_batch(vicinity: np.ndarray, bearings: np.ndarray, goal_category:
     representative = np.empty((envs, slots), dtype=bool)
     node_of_bin = np.empty((envs, categories, bins), dtype=np.int64)
     build_graphs(vicinity, np.cos(bearings), np.sin(bearings), labels, counts, goal, override,
-                 float(config.max_dist), float(config.weight_floor), weights, category,
-                 node_vicinity, node_bearing, position, representative, node_of_bin)
+                 float(config.max_dist), float(config.weight_floor),
+                 bool(config.join_representatives), weights, category, node_vicinity,
+                 node_bearing, position, representative, node_of_bin)
     return GraphBatch(weights=weights, valid=category != PADDING_CATEGORY, category=category,
                       vicinity=node_vicinity, bearing=node_bearing, position=position,
                       representative=representative, node_of_bin=node_of_bin)

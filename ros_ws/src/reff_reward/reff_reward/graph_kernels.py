@@ -81,13 +81,15 @@ def label_segments(vicinity, tau, wrap, goal_category, labels, counts):  # noqa:
 
 @numba.njit(cache=True)
 def build_graphs(vicinity, cos_bearing, sin_bearing, labels, counts, goal_category,  # noqa
-                 override, max_dist, floor, weights, category, node_vicinity, bearing,
-                 position, representative, node_of_bin):
+                 override, max_dist, floor, join_representatives, weights, category,
+                 node_vicinity, bearing, position, representative, node_of_bin):
     """Fill the padded graph arrays of every environment (Algorithm 1).
 
     Slot 0 is the agent, object nodes follow in category then scan order, the goal
     takes the last slot. ``override`` has one (vicinity, bearing) row per
-    environment, or no rows when the goal comes from ``goal_category``.
+    environment, or no rows when the goal comes from ``goal_category``. Without
+    ``join_representatives`` step 4 is left out (the ablation of Figure 23): the
+    categories' representatives, the goal's included, are not joined to each other.
     """
     envs, categories, bins = vicinity.shape
     slots = weights.shape[1]
@@ -191,6 +193,8 @@ def build_graphs(vicinity, cos_bearing, sin_bearing, labels, counts, goal_catego
         for i in range(count):
             a = reps[i]
             representative[e, a] = True
+            if not join_representatives:
+                continue
             for j in range(i + 1, count):
                 b = reps[j]
                 dx = position[e, a, 0] - position[e, b, 0]
@@ -455,7 +459,8 @@ def pair_resistance(weights, u, v, pivot_floor, out):  # noqa: ANN001
 
 @numba.njit(cache=True)
 def graph_metrics(vicinity, cos_bearing, sin_bearing, goal_category, override, tau,  # noqa
-                  wrap, max_dist, floor, compute_kappa, resistance, visible, kappa):
+                  wrap, max_dist, floor, join_representatives, compute_kappa, resistance,
+                  visible, kappa):
     """Algorithms 2 and 1, R_eff and (optionally) kappa in one call, keeping no graphs.
 
     The per-step path of the reward: the same kernels as the GraphBatch path, with
@@ -477,8 +482,8 @@ def graph_metrics(vicinity, cos_bearing, sin_bearing, goal_category, override, t
     representative = np.empty((envs, slots), dtype=np.bool_)
     node_of_bin = np.empty((envs, categories, bins), dtype=np.int64)
     build_graphs(vicinity, cos_bearing, sin_bearing, labels, counts, goal_category, override,
-                 max_dist, floor, weights, category, node_vicinity, bearing, position,
-                 representative, node_of_bin)
+                 max_dist, floor, join_representatives, weights, category, node_vicinity,
+                 bearing, position, representative, node_of_bin)
     valid = category != PADDING
     grounded_resistance(weights, valid, representative, resistance)
     for e in range(envs):

@@ -31,10 +31,12 @@ from reff_sim.contract import SENSOR_SIZE
 
 def reward_for(categories: tuple[str, ...], bearings: np.ndarray, max_dist: float,
                num_envs: int, weights: RewardWeights, tau: float,
-               compute_kappa: bool) -> EffectiveResistanceReward:
+               compute_kappa: bool, join_representatives: bool = True
+               ) -> EffectiveResistanceReward:
     """Return the reward core set up for a Point task's LiDAR layout."""
-    config = RewardConfig(categories=categories, goal_category='goal',
-                          graph=GraphConfig(tau=tau, max_dist=max_dist, wrap=True),
+    graph = GraphConfig(tau=tau, max_dist=max_dist, wrap=True,
+                        join_representatives=join_representatives)
+    config = RewardConfig(categories=categories, goal_category='goal', graph=graph,
                           weights=weights, compute_kappa=compute_kappa)
     return EffectiveResistanceReward(config, num_envs, bearings=bearings)
 
@@ -77,7 +79,7 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
 
     def __init__(self, env: gymnasium.vector.VectorEnv,
                  weights: RewardWeights = RewardWeights(), tau: float = DEFAULTS.tau,
-                 compute_kappa: bool = False) -> None:
+                 compute_kappa: bool = False, join_representatives: bool = True) -> None:
         """Wrap a vector env of PointTaskEnvs (same task in every sub-env)."""
         super().__init__(env)
         categories = env.get_attr('categories')[0]
@@ -85,7 +87,7 @@ class EffectiveResistanceRewardVectorWrapper(gymnasium.vector.VectorWrapper):
         self._shape = (env.num_envs, len(categories), num_bins)
         self.reward_core = reward_for(categories, env.get_attr('bearings')[0],
                                       env.get_attr('max_dist')[0], env.num_envs, weights, tau,
-                                      compute_kappa)
+                                      compute_kappa, join_representatives)
         self._restarting = np.zeros(env.num_envs, dtype=bool)
         mode = env.metadata.get('autoreset_mode', gymnasium.vector.AutoresetMode.NEXT_STEP)
         self._same_step = mode == gymnasium.vector.AutoresetMode.SAME_STEP
