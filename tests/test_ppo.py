@@ -331,3 +331,20 @@ def test_reff_train_builds_its_reward_without_step_4_when_told():
             assert envs.reward_core.config.graph.join_representatives is join
         finally:
             envs.close()
+
+
+@pytest.mark.parametrize('vector_env', ['batched', 'sync'])
+def test_the_sparse_rewards_k_reaches_the_training_envs(vector_env):
+    # A.14's dense reward is the sparse rule with K = 1: progress paid at every step, x10.
+    config = TrainConfig(task='navigation', level=1, method='ppo', num_envs=2, sparse_every=1,
+                         vector_env=vector_env)
+    envs = make_envs(config)
+    try:
+        envs.reset(seed=4)
+        rewards = [envs.step(np.full((2, 2), 0.8, dtype=np.float32))[1] for _ in range(5)]
+    finally:
+        envs.close()
+    # Driving ahead from the start changes the goal distance at every step: no step pays 0.
+    assert np.count_nonzero(np.asarray(rewards)) == 10
+    with pytest.raises(ValueError, match='sparse_every must be at least 1'):
+        TrainConfig(sparse_every=0)

@@ -80,7 +80,10 @@ class TrainConfig:
     at |throttle| >= 0.05, no sideways grip, a chattering yaw servo) or 'first_order' (our
     earlier velocity model, on which the results before it were trained)."""
     reward_mode: str = 'sparse'
-    """Extrinsic reward: 'sparse' (K = 25, x10; the paper's) or 'dense'."""
+    """Extrinsic reward: 'sparse' (K = 25, x10; the paper's) or 'dense' (upstream's)."""
+    sparse_every: int = 25
+    """The sparse reward's K: its progress term is paid every K steps (the paper's 25; 1 pays
+    it every step, the paper's dense reward of A.14, still x10)."""
     fade_mode: str = 'render'
     """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
     paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps
@@ -139,6 +142,8 @@ class TrainConfig:
         if self.robot_model not in ('upstream', 'first_order'):
             raise ValueError(f"robot_model must be 'upstream' or 'first_order', got "
                              f'{self.robot_model!r}')
+        if self.sparse_every < 1:
+            raise ValueError(f'sparse_every must be at least 1, got {self.sparse_every}')
         if self.reward_mode not in ('sparse', 'dense'):
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
         if self.fade_mode not in ('render', 'lidar'):

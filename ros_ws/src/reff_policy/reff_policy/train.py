@@ -77,7 +77,8 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
                              robot_model=config.robot_model,
-                             reward_mode=config.reward_mode, fade_mode=config.fade_mode,
+                             reward_mode=config.reward_mode,
+                             sparse_every=config.sparse_every, fade_mode=config.fade_mode,
                              graph_lidar=config.graph_lidar, layout_mode=config.layout_mode)
         if baseline is not None and baseline.goals is not None:
             env = BehaviourGoalWrapper(env, baseline.goals)
@@ -91,7 +92,8 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
         envs = gymnasium.make_vec(
             config.env_id, num_envs=config.num_envs, vectorization_mode='vector_entry_point',
             max_episode_steps=config.max_episode_steps, robot_model=config.robot_model,
-            reward_mode=config.reward_mode, fade_mode=config.fade_mode,
+            reward_mode=config.reward_mode, sparse_every=config.sparse_every,
+            fade_mode=config.fade_mode,
             graph_lidar=config.graph_lidar, layout_mode=config.layout_mode,
             positions=baseline is not None and baseline.needs_positions)
     else:
