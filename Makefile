@@ -17,7 +17,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: venv test demo demo-real sample-bag bench lint colcon clean mutation coverage
+.PHONY: venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
 
 venv: $(STAMP)
 
@@ -36,6 +36,10 @@ $(STAMP): $(RUNTIME_STAMP) requirements-dev.txt
 
 test: $(STAMP)
 	$(VPY) -m pytest $(PYTEST_ARGS)
+
+# The tests marked slow, left out of `make test` (docs/testing.md lists them).
+test-slow: $(STAMP)
+	$(VPY) -m pytest -m slow $(PYTEST_ARGS)
 
 demo: $(RUNTIME_STAMP)
 	$(VENV)/bin/reff_demo $(DEMO_ARGS)

@@ -83,7 +83,6 @@ def kernel_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.rglob('*') if p.suffix in ('.nbi', '.nbc'))
 
 
-@pytest.mark.slow
 def test_editing_a_kernel_that_reward_step_calls_changes_the_next_run(tree, tmp_path):
     cache_home = tmp_path / 'cache'
     env = child_env(tree, cache_home)

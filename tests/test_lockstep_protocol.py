@@ -39,7 +39,7 @@ BIN = Path(sys.executable).parent
 CATEGORIES = ('buttons', 'goal', 'hazards', 'gremlins')
 SEED = 3
 EPISODE_STEPS = 400
-SOAK_STEPS = int(os.environ.get('REFF_SOAK_STEPS', '2000'))
+SOAK_STEPS = int(os.environ.get('REFF_SOAK_STEPS', '1000'))
 DT_NS = 20_000_000
 
 

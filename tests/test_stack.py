@@ -177,7 +177,9 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.parametrize('how', [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP],
+# SIGHUP takes the same path as SIGTERM (a handled signal); it runs with the slow tests.
+@pytest.mark.parametrize('how', [signal.SIGKILL, signal.SIGTERM,
+                                 pytest.param(signal.SIGHUP, marks=pytest.mark.slow)],
                          ids=['SIGKILL', 'SIGTERM', 'SIGHUP'])
 def test_the_nodes_die_with_the_stack_however_it_ends(how):
     domain = fresh_domain()

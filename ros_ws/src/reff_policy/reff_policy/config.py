@@ -137,8 +137,11 @@ class TrainConfig:
                      'threads', 'checkpoint_every', 'hidden'):
             if getattr(self, name) < 1:
                 raise ValueError(f'{name} must be at least 1, got {getattr(self, name)}')
-        if self.gym_env and self.method not in ('ppo', 'ppo_ent'):
-            raise ValueError('gym_env runs plain PPO: use method ppo or ppo_ent')
+        # reff reads an env's LiDAR layout: a reff/ id (a Safety-Gymnasium proxy) carries it.
+        reff_ok = self.method == 'reff' and self.gym_env.startswith('reff/')
+        if self.gym_env and self.method not in ('ppo', 'ppo_ent') and not reff_ok:
+            raise ValueError('gym_env runs plain PPO (use method ppo or ppo_ent), or reff on a '
+                             'reff/ id such as reff/SafetyPointButton1-v0')
         if self.robot_model not in ('upstream', 'first_order'):
             raise ValueError(f"robot_model must be 'upstream' or 'first_order', got "
                              f'{self.robot_model!r}')

@@ -42,6 +42,7 @@ from reff_policy.config import BASELINES, config_from_arguments, parser_for, Tra
 from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
 from reff_policy.rollout_buffer import RolloutBuffer
+import reff_policy.safety_gym  # noqa: F401  (registers reff/SafetyPointButton1-v0)
 from reff_reward.intrinsic_reward import RewardWeights
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper

@@ -1,0 +1,109 @@
+"""
+One Safety-Gymnasium env served over stdin / stdout, one JSON line per request.
+
+Run by :mod:`reff_policy.safety_gym` with the Python of a Safety-Gymnasium venv (it
+needs Python 3.10 there): ``python safety_gym_worker.py ENV_ID BINS``. It imports
+nothing of reff, so that it runs in that venv as it is. The episode follows our
+tasks' rules rather than upstream's: it ends when the goal is reached (upstream
+draws a new goal and goes on) and pays the paper's sparse reward (section 5): the
+progress towards the goal at every K-th step and the goal bonus, both x10, less 0.1
+on a step with any cost. Upstream's own reward and cost travel along in the reply.
+
+Requests: ``{"op": "reset", "seed": S}``, ``{"op": "step", "action": [a0, a1]}``,
+``{"op": "close"}``. Replies: ``{"obs": [...], "reward": r, "terminated": b,
+"truncated": b, "info": {...}}`` (reset: obs and info only), or ``{"error": text}``.
+"""
+
+import json
+import sys
+
+import numpy as np
+
+SPARSE_EVERY = 25
+SPARSE_SCALE = 10.0
+GOAL_BONUS = 1.0
+COST_COEFFICIENT = 0.1
+
+
+PLAIN_SKYBOX = {'@type': 'skybox', '@builtin': 'gradient', '@rgb1': '0.2 0.3 0.4',
+                '@rgb2': '0 0 0', '@width': '8', '@height': '8'}
+"""Drawn in place of upstream's star skybox, whose six PNGs take about 1 s to decode at every
+reset (each reset compiles the world again). The sky is only ever drawn: no sensor, LiDAR or
+contact reads it."""
+
+
+def plain_skybox() -> None:
+    """Make upstream's world builder read a plain skybox from its assets file."""
+    import safety_gymnasium.world as world
+    import yaml
+
+    class PlainSky:
+        @staticmethod
+        def load(stream: object, Loader: object) -> dict:  # noqa: N803 (yaml's name)
+            config = yaml.load(stream, Loader=Loader)  # noqa: S506 (upstream's own file)
+            if 'textures' in config and 'skybox' in config['textures']:
+                config['textures']['skybox'] = dict(PLAIN_SKYBOX)
+            return config
+
+        FullLoader = yaml.FullLoader
+
+    world.yaml = PlainSky
+
+
+def make(env_id: str, bins: int) -> object:
+    """Return the env with ``bins`` LiDAR bins per category (1.0.0 has no config key)."""
+    import safety_gymnasium
+
+    plain_skybox()
+
+    env = safety_gymnasium.make(env_id)
+    task = env.unwrapped.task
+    task.lidar_conf.num_bins = bins
+    task.build_observation_space()
+    return env
+
+
+def serve(env_id: str, bins: int) -> None:
+    """Answer requests until ``close`` or the end of stdin."""
+    env = make(env_id, bins)
+    task = env.unwrapped.task
+    # Button tasks keep their reward constants on the buttons, Goal tasks on the goal.
+    rewarder = getattr(task, 'buttons', None) or task.goal
+    goal_reward = float(rewarder.reward_goal)
+    distance_reward = float(rewarder.reward_distance)
+    step_index = 0
+    for line in sys.stdin:
+        request = json.loads(line)
+        if request['op'] == 'close':
+            break
+        if request['op'] == 'reset':
+            observation, _ = env.reset(seed=request['seed'])
+            step_index = 0
+            lidars = [k[:-len('_lidar')] for k in task.obs_info.obs_space_dict
+                      if k.endswith('_lidar')]
+            reply = {'obs': observation.tolist(), 'categories': lidars,
+                     'info': {'goal_distance': float(task.dist_goal())}}
+        else:
+            before = float(task.dist_goal())
+            observation, reward, cost, _, truncated, info = env.step(
+                np.asarray(request['action'], dtype=np.float64))
+            # Upstream pays reward_goal on pressing the goal and then moves the goal: the
+            # bonus tells a success (a step's progress term is at most a few cm).
+            reached = reward > 0.5 * goal_reward
+            progress = (reward - (goal_reward if reached else 0.0)) / distance_reward
+            timed = progress if step_index % SPARSE_EVERY == 0 else 0.0
+            ours = SPARSE_SCALE * (timed + (GOAL_BONUS if reached else 0.0))
+            ours -= COST_COEFFICIENT * float(cost > 0.0)
+            step_index += 1
+            reply = {'obs': observation.tolist(), 'reward': ours, 'terminated': bool(reached),
+                     'truncated': bool(truncated) and not reached,
+                     'info': {'success': bool(reached), 'cost': float(cost > 0.0),
+                              'upstream_reward': float(reward), 'upstream_cost': float(cost),
+                              'goal_distance': before - progress}}
+        sys.stdout.write(json.dumps(reply) + '\n')
+        sys.stdout.flush()
+    env.close()
+
+
+if __name__ == '__main__':
+    serve(sys.argv[1], int(sys.argv[2]))

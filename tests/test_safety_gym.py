@@ -1,0 +1,58 @@
+"""Safety-Gymnasium's own Button1 under our trainer: the proxy env and its worker.
+
+The tests that step upstream run where a Safety-Gymnasium venv is named by
+REFF_SAFETY_GYM_PYTHON (docs/training.md says how to make one); without it only the
+refusal is checked.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+from reff_policy.config import TrainConfig
+from reff_policy.safety_gym import PYTHON_VARIABLE, SafetyGymEnv
+from reff_policy.train import Trainer
+
+PYTHON = os.environ.get(PYTHON_VARIABLE)
+needs_upstream = pytest.mark.skipif(not PYTHON, reason=f'{PYTHON_VARIABLE} not set')
+
+
+def test_without_a_safety_gymnasium_python_the_env_says_what_to_set(monkeypatch):
+    monkeypatch.delenv(PYTHON_VARIABLE, raising=False)
+    with pytest.raises(ValueError, match=PYTHON_VARIABLE):
+        SafetyGymEnv()
+
+
+@needs_upstream
+def test_upstreams_button1_in_our_layout_with_the_sparse_reward_and_an_end_at_the_goal():
+    env = SafetyGymEnv()
+    try:
+        first, info = env.reset(seed=3)
+        again, _ = env.reset(seed=3)
+        assert first.shape == (12 + 4 * 32,) and np.array_equal(first, again)
+        assert first[2] == pytest.approx(9.81, abs=0.01)  # the accelerometer's gravity
+        assert 0.0 <= first[12:].min() and first[12:].max() <= 1.0
+        rewards, distances = [], [info['goal_distance']]
+        for _ in range(30):
+            _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
+            rewards.append(reward)
+            distances.append(info['goal_distance'])
+            assert not truncated
+            if terminated:
+                break
+        # The sparse rule: the progress of step 0 (and of step 25) x10, less 0.1 for a cost.
+        progress = distances[1] - distances[0]
+        assert rewards[0] == pytest.approx(-10.0 * progress - 0.1 * info['cost'], abs=0.1)
+        assert all(r in (0.0, -0.1) for r in rewards[1:25]) or terminated
+    finally:
+        env.close()
+
+
+@needs_upstream
+def test_reff_trains_on_it_with_our_reward_core(tmp_path):
+    config = TrainConfig(gym_env='reff/SafetyPointButton1-v0', method='reff', seed=1,
+                         total_steps=64, num_envs=2, rollout_steps=32, minibatch_size=32,
+                         epochs=1, output=str(tmp_path), tensorboard=False)
+    metrics = Trainer(config, quiet=True).run()
+    assert metrics['global_step'] == 64 and np.isfinite(metrics['value_loss'])
