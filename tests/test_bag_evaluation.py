@@ -13,6 +13,7 @@ from conftest import REPO
 from reff_bags import bag_evaluation
 from reff_bags.bag_metrics import bands, evaluate_bag
 from reff_bags.bag_report import write_report
+from reff_reward.reward_settings import RewardSettings
 
 SAMPLE_BAG = REPO / 'bags' / 'sample_navigation1'
 
@@ -86,7 +87,7 @@ def test_rescoring_reproduces_the_recorded_values_and_other_settings_change_them
     assert comparison['r_eff_max_abs_difference'] < 1e-12
     assert comparison['kappa_max_abs_difference'] < 1e-12
     assert comparison['r_eff_finiteness_mismatches'] == 0
-    other, _ = evaluate_bag(SAMPLE_BAG, tau=0.3, beta=1.0)
+    other, _ = evaluate_bag(SAMPLE_BAG, True, RewardSettings(tau=0.3, beta=1.0, max_dist=0.0))
     assert other.values == 'rescored' and other.settings['tau'] == 0.3
     assert other.comparison['r_eff_max_abs_difference'] > 1e-3
     for episode in other.episodes:

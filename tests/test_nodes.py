@@ -211,21 +211,22 @@ def test_runtime_parameters_are_applied_or_refused():
         applied = reward.set_parameters([Parameter('tau', value=0.12),
                                          Parameter('beta', value=2.0)])
         assert all(result.successful for result in applied)
-        assert reward.config.tau == 0.12 and reward.config.beta == 2.0
+        assert reward.config.reward.tau == 0.12 and reward.config.reward.beta == 2.0
         refused = reward.set_parameters([Parameter('tau', value=0.0)])
-        assert not refused[0].successful and reward.config.tau == 0.12
+        assert not refused[0].successful and reward.config.reward.tau == 0.12
         assert reward.get_parameter('tau').value == 0.12
         # alpha and beta: 0 to 1e6; a negative one is refused and nothing changes.
         assert reward.set_parameters([Parameter('alpha', value=0.0)])[0].successful
-        assert reward.config.alpha == 0.0
+        assert reward.config.reward.alpha == 0.0
         for name in ('alpha', 'beta'):
             assert not reward.set_parameters([Parameter(name, value=-1.0)])[0].successful
-        assert (reward.config.alpha, reward.config.beta) == (0.0, 2.0)
+        assert (reward.config.reward.alpha, reward.config.reward.beta) == (0.0, 2.0)
         for name, value in (('categories', ['a']), ('max_dist', 2.0), ('num_bins', 8),
                             ('sync_timeout', 1.0), ('graph_rate', 1.0)):
             read_only = reward.set_parameters([Parameter(name, value=value)])
             assert not read_only[0].successful, name
-            assert getattr(reward.config, name) != value, name
+            held = reward.config.reward if name == 'max_dist' else reward.config
+            assert getattr(held, name) != value, name
         reward.destroy_node()
 
 

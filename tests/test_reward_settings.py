@@ -3,8 +3,10 @@
 import inspect
 import re
 
+import pytest
+
 from conftest import REPO
-from reff_policy.config import TrainConfig
+from reff_policy.config import config_from_arguments, parser_for, TrainConfig
 from reff_reward.graph import GraphConfig
 from reff_reward.intrinsic_reward import RewardWeights
 from reff_reward.reward_settings import DEFAULTS, RewardSettings
@@ -20,9 +22,7 @@ def test_the_defaults_are_the_papers():
 
 
 def test_every_front_end_takes_them():
-    config = TrainConfig()
-    assert (config.tau, config.alpha, config.beta) == (DEFAULTS.tau, DEFAULTS.alpha,
-                                                       DEFAULTS.beta)
+    assert TrainConfig().reward == DEFAULTS
     scans = ScanSetSettings(('obstacles',))
     assert (scans.tau, scans.alpha, scans.beta) == (DEFAULTS.tau, DEFAULTS.alpha, DEFAULTS.beta)
     for env in (PointTaskEnv, PointTaskVectorEnv):
@@ -39,10 +39,20 @@ def test_scan_set_settings_build_the_core_config_from_the_schema():
 def test_no_source_types_a_default_of_its_own():
     # A literal default beside a tunable's name is a second copy of the schema (max_dist 0
     # is the reward node's "each scan's range_max", not a range; rendering's alpha is opacity).
-    pattern = re.compile(r"(\b(tau|alpha|beta|max_dist): float = [1-9]|\('(tau|alpha|beta)', \d)")
+    pattern = re.compile(r"(\b(tau|alpha|beta|max_dist): float = [1-9]|\('(tau|alpha|beta)', \d)"
+                         r'|\d if (tau|alpha|beta) is None')
     sources = sorted(path for path in (REPO / 'ros_ws' / 'src').glob('*/*/**/*.py')
                      if path.name != 'rendering.py')
     assert len(sources) > 50
     found = [f'{path.relative_to(REPO)}:{n}: {line.strip()}' for path in sources
              for n, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
     assert not found, found
+
+
+def test_reff_train_takes_the_settings_under_their_own_names():
+    parser = parser_for(TrainConfig, 'test')
+    arguments = vars(parser.parse_args(['--tau', '0.08', '--alpha', '2', '--max-dist', '4']))
+    config = config_from_arguments(TrainConfig, arguments)
+    assert config.reward == RewardSettings(tau=0.08, alpha=2.0, beta=5.0, max_dist=4.0)
+    with pytest.raises(SystemExit):
+        parser.parse_args(['--reward-tau', '0.08'])

@@ -15,7 +15,8 @@ def options(config_type: type, prefix: str = '') -> list[tuple[str, type, str]]:
         if item.name == 'extra':
             continue
         if is_dataclass(hints[item.name]):
-            found += options(hints[item.name], f'{prefix}{item.name}-')
+            flat = item.metadata.get('flat', False)
+            found += options(hints[item.name], prefix if flat else f'{prefix}{item.name}-')
         else:
             found.append((f'--{prefix}{item.name}'.replace('_', '-'), config_type, item.name))
     return found

@@ -26,6 +26,7 @@ import sys
 
 from reff_bags.bag_metrics import evaluate_bag
 from reff_bags.bag_report import markdown, write_report
+from reff_reward.reward_settings import RewardSettings
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,9 +58,12 @@ def main(argv: list[str] | None = None) -> int:
     """Evaluate a bag; 0 on success, 1 if the bag is damaged (readable part used), 2 if bad."""
     args = build_parser().parse_args(argv)
     try:
-        report, series = evaluate_bag(args.bag, args.rescore, args.tau, args.alpha, args.beta,
-                                      args.max_dist, args.scan_topic, tuple(args.goal),
-                                      args.max_steps)
+        given = {name: getattr(args, name) for name in ('tau', 'alpha', 'beta')
+                 if getattr(args, name) is not None}
+        # Settings given re-score the bag; a range alone only says how, should it re-score.
+        report, series = evaluate_bag(
+            args.bag, args.rescore or bool(given), RewardSettings(**given, max_dist=args.max_dist),
+            args.scan_topic, tuple(args.goal), args.max_steps)
     except ValueError as error:
         print(f'reff_bag_evaluate: {error}', file=sys.stderr)
         return 2

@@ -19,7 +19,11 @@ import numpy as np
 
 from reff_bags.bag_reader import BagError, BagReader
 from reff_bags.bag_traces import RunLoader, split_episodes, StepTrace
+from reff_reward.reward_settings import RewardSettings
 from reff_reward.scan_set_reward import ScanSetReward, ScanSetSettings
+
+SCAN_RANGE = RewardSettings(max_dist=0.0)
+"""The paper's tau, alpha and beta, each scan's range_max as the LiDAR range."""
 
 
 @dataclass
@@ -173,15 +177,17 @@ def bands(series: list[np.ndarray]) -> dict:
     return {'median': median, 'p25': p25, 'p75': p75}
 
 
-def evaluate_bag(bag: Path, rescore_values: bool = False, tau: float | None = None,
-                 alpha: float | None = None, beta: float | None = None,
-                 max_dist: float = 0.0, scan_topic: str | None = None,
-                 goal: tuple[float, float] = (1.5, 0.0), max_steps: int = 1000,
-                 empty_ok: bool = False) -> tuple[RunReport, list[dict]]:
+def evaluate_bag(bag: Path, rescore_values: bool = False, reward: RewardSettings = SCAN_RANGE,
+                 scan_topic: str | None = None, goal: tuple[float, float] = (1.5, 0.0),
+                 max_steps: int = 1000, empty_ok: bool = False
+                 ) -> tuple[RunReport, list[dict]]:
     """Evaluate one bag; return the report and each episode's series (for figures).
 
-    A bag with neither step records nor scans is an error, unless ``empty_ok`` (a run stopped
-    before its recorder heard anything): then the report is of a stack run with no episodes.
+    ``reward`` (tau, alpha, beta, max_dist; max_dist 0: each scan's range_max) is what
+    re-scoring uses: always for a bag of scans alone, for a stack's bag with
+    ``rescore_values`` (else its recorded values are reported). A bag with neither step records
+    nor scans is an error, unless ``empty_ok`` (a run stopped before its recorder heard
+    anything): then the report is of a stack run with no episodes.
     """
     reader = BagReader(bag)
     loader = RunLoader(reader, scan_topic)
@@ -189,13 +195,12 @@ def evaluate_bag(bag: Path, rescore_values: bool = False, tau: float | None = No
     if empty and not empty_ok:
         raise BagError(f'{bag} has neither reff/step records nor a LaserScan topic')
     stack = loader.step_topic is not None or empty
-    rescore_values = rescore_values or not stack or any(
-        v is not None for v in (tau, alpha, beta))
+    rescore_values = rescore_values or not stack
+    max_dist = reward.max_dist
     settings = ScanSetSettings(
         categories=loader.categories,
         goal_category='goal' if stack and 'goal' in loader.categories else '',
-        tau=0.1 if tau is None else tau, alpha=10.0 if alpha is None else alpha,
-        beta=5.0 if beta is None else beta, max_dist=max_dist)
+        tau=reward.tau, alpha=reward.alpha, beta=reward.beta, max_dist=max_dist)
     rows_by_stamp, scans = loader.load(with_scans=rescore_values)
     if rescore_values:
         rescore(rows_by_stamp, scans, settings, None if settings.goal_category else goal, stack)

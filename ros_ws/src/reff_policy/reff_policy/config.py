@@ -22,7 +22,7 @@ import typing
 
 from reff_policy.baselines.baseline_config import (
     AIMConfig, GCPOConfig, MEGAConfig, NGUConfig, SurpriseConfig)
-from reff_reward.reward_settings import DEFAULTS
+from reff_reward.reward_settings import RewardSettings
 
 BASELINES = ('srl_std', 'srl_diff', 'ngu', 'aim', 'mega', 'gcpo')
 """The paper's other baselines (section 5), in :mod:`reff_policy.baselines`."""
@@ -69,12 +69,9 @@ class TrainConfig:
     """Gradients are clipped to this global norm."""
     hidden: int = 256
     """Width of the shared two-layer MLP."""
-    alpha: float = DEFAULTS.alpha
-    """Weight of r_int (reff)."""
-    beta: float = DEFAULTS.beta
-    """Goal loss / recovery reward (reff)."""
-    tau: float = DEFAULTS.tau
-    """Algorithm 2's threshold (reff)."""
+    reward: RewardSettings = field(default_factory=RewardSettings, metadata={'flat': True})
+    """reff's reward (tau, alpha, beta, max_dist), as the reward node and bag evaluation
+    take it; its options have no prefix: --tau, --alpha, --beta, --max-dist."""
     robot_model: str = 'upstream'
     """Robot dynamics: 'upstream' (Safety-Gymnasium's Point, the paper's: the force saturates
     at |throttle| >= 0.05, no sideways grip, a chattering yaw servo) or 'first_order' (our
@@ -201,15 +198,17 @@ def parser_for(config_type: type, description: str) -> argparse.ArgumentParser:
     """Return an argparse parser with one --option per dataclass field.
 
     A field that is itself a dataclass gives one ``--<field>-<name>`` option per
-    field of it (``--ngu-k``); :func:`config_from_arguments` puts them back.
+    field of it (``--ngu-k``), or ``--<name>`` where its metadata says ``flat``;
+    :func:`config_from_arguments` puts them back.
     """
     parser = argparse.ArgumentParser(description=description,
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    _add_options(parser, config_type, '')
+    _add_options(parser, config_type, '', '')
     return parser
 
 
-def _add_options(parser: argparse.ArgumentParser, config_type: type, prefix: str) -> None:
+def _add_options(parser: argparse.ArgumentParser, config_type: type, prefix: str,
+                 option_prefix: str) -> None:
     hints = typing.get_type_hints(config_type)
     defaults = config_type()
     docs = field_docs(config_type)
@@ -218,12 +217,13 @@ def _add_options(parser: argparse.ArgumentParser, config_type: type, prefix: str
             continue
         kind = hints[item.name]
         default = getattr(defaults, item.name)
-        option = f'--{(prefix + item.name).replace("_", "-").replace(".", "-")}'
+        option = f'--{(option_prefix + item.name).replace("_", "-").replace(".", "-")}'
         dest = prefix + item.name
         # '%' would start a format in argparse's help; the default is appended by the formatter.
         help_text = docs.get(item.name, '').replace('%', '%%') or ' '
         if is_dataclass(kind):
-            _add_options(parser, kind, f'{dest}.')
+            flat = item.metadata.get('flat', False)
+            _add_options(parser, kind, f'{dest}.', '' if flat else f'{dest}.')
         elif kind is bool:
             parser.add_argument(option, dest=dest, action=argparse.BooleanOptionalAction,
                                 default=default, help=help_text)

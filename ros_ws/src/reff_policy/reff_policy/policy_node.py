@@ -46,6 +46,7 @@ import torch
 from reff_policy.checkpoint import load_checkpoint
 from reff_policy.config import TrainConfig
 from reff_policy.online_ppo import OnlinePPO
+from reff_reward.reward_settings import RewardSettings
 from reff_reward.scan_model import scan_to_vicinity
 from reff_ros import qos
 from reff_ros.conversions import ns_to_time, scan_problem, scan_ranges, time_to_ns, vector3_array
@@ -170,7 +171,7 @@ class PolicyNode(Node):
                        floating_point_range=[FloatingPointRange(from_value=1e-7,
                                                                 to_value=1.0)])
         seed = declare('seed', 1, 'seed of the action sampling and minibatch order')
-        alpha = declare('alpha', defaults.alpha, 'weight of r_int in the training reward',
+        alpha = declare('alpha', defaults.reward.alpha, 'weight of r_int in the training reward',
                         floating_point_range=[FloatingPointRange(from_value=0.0,
                                                                  to_value=1e6)])
         use_r_int = declare('use_r_int', True, "add alpha * the reward node's r_int")
@@ -180,7 +181,8 @@ class PolicyNode(Node):
                              method='reff' if use_r_int else 'ppo', seed=seed,
                              total_steps=total_steps, num_envs=1, rollout_steps=rollout,
                              minibatch_size=min(minibatch, rollout), epochs=epochs,
-                             learning_rate=rate, alpha=alpha, output=str(output.parent))
+                             learning_rate=rate, reward=RewardSettings(alpha=alpha),
+                             output=str(output.parent))
         return config, output, alpha, use_r_int, every
 
     def _store(self, key: object, message: object) -> None:

@@ -43,7 +43,6 @@ from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
 from reff_policy.rollout_buffer import RolloutBuffer
 import reff_policy.safety_gym  # noqa: F401  (registers reff/SafetyPointButton1-v0)
-from reff_reward.intrinsic_reward import RewardWeights
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
 
@@ -78,7 +77,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
                              robot_model=config.robot_model,
-                             reward_mode=config.reward_mode,
+                             reward_mode=config.reward_mode, max_dist=config.reward.max_dist,
                              sparse_every=config.sparse_every, fade_mode=config.fade_mode,
                              graph_lidar=config.graph_lidar, layout_mode=config.layout_mode)
         if baseline is not None and baseline.goals is not None:
@@ -94,7 +93,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             config.env_id, num_envs=config.num_envs, vectorization_mode='vector_entry_point',
             max_episode_steps=config.max_episode_steps, robot_model=config.robot_model,
             reward_mode=config.reward_mode, sparse_every=config.sparse_every,
-            fade_mode=config.fade_mode,
+            max_dist=config.reward.max_dist, fade_mode=config.fade_mode,
             graph_lidar=config.graph_lidar, layout_mode=config.layout_mode,
             positions=baseline is not None and baseline.needs_positions)
     else:
@@ -102,7 +101,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             [make] * config.num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)
     if config.method == 'reff':
         envs = EffectiveResistanceRewardVectorWrapper(
-            envs, RewardWeights(alpha=config.alpha, beta=config.beta), tau=config.tau,
+            envs, config.reward.weights(), tau=config.reward.tau,
             join_representatives=config.join_representatives)
     return envs
 

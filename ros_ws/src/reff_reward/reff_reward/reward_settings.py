@@ -1,9 +1,10 @@
 """
 RewardSettings: the reward's tunables and their defaults, written once.
 
-Every front end of the reward takes its defaults from here: the training config
-(``reff_train --tau/--alpha/--beta``), the reward node's parameters, the simulator's
-LiDAR range, the scan-set reward of the node and of bag evaluation. The defaults are
+The training config (``TrainConfig.reward``: ``reff_train --tau/--alpha/--beta/--max-dist``),
+the reward node's config (its parameters of those names) and bag evaluation
+(``evaluate_bag(reward=...)``) each hold one; the simulator's LiDAR range and the
+scan-set reward take their defaults from it. The defaults are
 the paper's (Table 3: tau 0.1, alpha 10, beta 5) and Safety-Gymnasium's 3 m LiDAR.
 """
 
@@ -25,7 +26,8 @@ class RewardSettings:
     beta: float = DEFAULT_BETA
     """Magnitude of r_int when the goal is lost (-beta) or recovered (+beta)."""
     max_dist: float = DEFAULT_MAX_DIST
-    """Distance in metres at which a vicinity reaches 0 (the LiDAR's range)."""
+    """Distance in metres at which a vicinity reaches 0 (the LiDAR's range); 0 where scans
+    carry their own (the reward node and bag evaluation then use each scan's range_max)."""
 
     def weights(self) -> RewardWeights:
         """Return alpha and beta as the core's RewardWeights (ValueError when out of range)."""

@@ -40,7 +40,7 @@ backwards, beam counts differing across categories) are dropped with a reason in
 """
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import time
 
@@ -58,7 +58,7 @@ from visualization_msgs.msg import MarkerArray
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, GraphMetrics
 from reff_reward.goal_frames import Goal, GoalFrames, Pose2D
 from reff_reward.intrinsic_reward import total_reward
-from reff_reward.reward_settings import DEFAULTS
+from reff_reward.reward_settings import DEFAULTS, RewardSettings
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
 from reff_ros import qos
@@ -69,6 +69,8 @@ from reff_ros.node_runner import spin_node
 from reff_ros.stamp_groups import StampGroups
 from reff_ros.step_record import read_record, record_problem
 
+REWARD_PARAMETERS = ('tau', 'alpha', 'beta', 'max_dist')
+"""The parameters that make the node's RewardSettings, in its fields' order."""
 RUNTIME_PARAMETERS = ('tau', 'alpha', 'beta')
 """Parameters applied while running (they rebuild the reward and restart r_int)."""
 
@@ -79,10 +81,8 @@ class RewardNodeConfig:
 
     categories: tuple[str, ...]
     goal_category: str
-    tau: float
-    alpha: float
-    beta: float
-    max_dist: float
+    reward: RewardSettings
+    """tau, alpha, beta and max_dist (0: each scan's range_max)."""
     num_bins: int
     sync_timeout: float
     max_beams: int
@@ -245,6 +245,7 @@ class RewardNode(Node):
         values = {name: self.declare_parameter(name, default, descriptor).value
                   for name, default, descriptor in specs}
         values['categories'] = tuple(values['categories'])
+        values['reward'] = RewardSettings(*(values.pop(name) for name in REWARD_PARAMETERS))
         config = RewardNodeConfig(**values)
         self._settings(config).reward_config()  # raises ValueError on a bad combination
         return config
@@ -263,8 +264,9 @@ class RewardNode(Node):
     @staticmethod
     def _settings(config: RewardNodeConfig) -> ScanSetSettings:
         return ScanSetSettings(
-            categories=config.categories, goal_category=config.goal_category, tau=config.tau,
-            alpha=config.alpha, beta=config.beta, max_dist=config.max_dist,
+            categories=config.categories, goal_category=config.goal_category,
+            tau=config.reward.tau, alpha=config.reward.alpha, beta=config.reward.beta,
+            max_dist=config.reward.max_dist,
             num_bins=config.num_bins, compute_kappa=config.compute_kappa,
             zero_is_invalid=config.zero_is_invalid)
 
@@ -277,9 +279,8 @@ class RewardNode(Node):
             changes[parameter.name] = float(parameter.value)
         if not changes:
             return SetParametersResult(successful=True)
-        values = dict(self.config.__dict__, **changes)
         try:
-            candidate = RewardNodeConfig(**values)
+            candidate = replace(self.config, reward=replace(self.config.reward, **changes))
             reward = ScanSetReward(self._settings(candidate))
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
@@ -360,7 +361,7 @@ class RewardNode(Node):
         stamp = time_to_ns(message.header.stamp)
         if self._foreign(stamp):
             return
-        problem = scan_problem(message, self.config.max_beams, self.config.max_dist,
+        problem = scan_problem(message, self.config.max_beams, self.config.reward.max_dist,
                                allow_negative_increment=True)
         # With step records, the same stamp again is the simulator re-publishing an
         # observation not yet processed (a stall): it fills the set in.
@@ -492,7 +493,7 @@ class RewardNode(Node):
         # Only the stamped output is sent again for a copy: a listener can tell it is one.
         self._last_outputs = [(self._stamped_publisher, stamped)]
         if extrinsic is not None:
-            total = float(total_reward(extrinsic, intrinsic, self.config.alpha))
+            total = float(total_reward(extrinsic, intrinsic, self.config.reward.alpha))
             self._r_total_publisher.publish(Float64(data=total))
         if metrics.graphs is not None:
             graph = metrics.graphs.graph(0)
