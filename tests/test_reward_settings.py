@@ -40,8 +40,9 @@ def test_no_source_types_a_default_of_its_own():
     # A literal default beside a tunable's name is a second copy of the schema (max_dist 0
     # is the reward node's "each scan's range_max", not a range; rendering's alpha is opacity).
     pattern = re.compile(r"(\b(tau|alpha|beta|max_dist): float = [1-9]|\('(tau|alpha|beta)', \d)"
-                         r'|\d if (tau|alpha|beta) is None')
-    sources = sorted(path for path in (REPO / 'ros_ws' / 'src').glob('*/*/**/*.py')
+                         r'|\d if (tau|alpha|beta) is None'
+                         r"|'--(tau|alpha|beta)', type=float, default=\d|'max_dist': '?[1-9]")
+    sources = sorted(path for path in (REPO / 'ros_ws' / 'src').glob('*/**/*.py')
                      if path.name != 'rendering.py')
     assert len(sources) > 50
     found = [f'{path.relative_to(REPO)}:{n}: {line.strip()}' for path in sources

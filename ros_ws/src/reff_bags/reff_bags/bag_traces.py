@@ -20,7 +20,6 @@ from reff_ros.step_record import read_record, STEP_FIELDS
 LASER_SCAN = 'sensor_msgs/msg/LaserScan'
 STEP_TOPIC = 'reff/step'
 REWARD_TOPIC = 'reff/reward'
-EPISODE_TOPIC = 'reff/episode'
 
 
 @dataclass

@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from reff_bags.bag_reader import BagReader, MessageDecoder
+from reff_reward.reward_settings import DEFAULTS
 from reff_reward.scan_model import scan_to_vicinity
 from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSettings
 
@@ -84,9 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
                              'if omitted')
     parser.add_argument('--bins', type=int, default=None,
                         help='max-pool the beams into this many bins; every beam if omitted')
-    parser.add_argument('--tau', type=float, default=0.1, help="Algorithm 2's threshold")
-    parser.add_argument('--alpha', type=float, default=10.0, help='weight of r_int')
-    parser.add_argument('--beta', type=float, default=5.0, help='goal loss/recovery reward')
+    parser.add_argument('--tau', type=float, default=DEFAULTS.tau, help="Algorithm 2's threshold")
+    parser.add_argument('--alpha', type=float, default=DEFAULTS.alpha, help='weight of r_int')
+    parser.add_argument('--beta', type=float, default=DEFAULTS.beta,
+                        help='goal loss/recovery reward')
     parser.add_argument('--every', type=int, default=10, help='print every N-th scan')
     parser.add_argument('--limit', type=int, default=None, help='stop after N scans')
     return parser

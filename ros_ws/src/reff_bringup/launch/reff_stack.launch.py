@@ -32,6 +32,7 @@ from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
     trained_robot_model)
+from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
 from reff_ros.node_runner import EXECUTORS, PARENT_PID_VARIABLE
 from reff_sim.tasks import task_spec
@@ -125,7 +126,7 @@ def _nodes(context: object) -> list:
                             name='reward_node', parameters=[*files, {
                                 'executor': executor, 'categories': list(spec.categories),
                                 'use_step_records': True, 'reliable': lockstep,
-                                'max_dist': 3.0, 'session': session}], **common()),
+                                'max_dist': DEFAULTS.max_dist, 'session': session}], **common()),
     }
     policy = Node(package='reff_policy', executable='policy_node', name='policy_node',
                   parameters=[*files, dict({

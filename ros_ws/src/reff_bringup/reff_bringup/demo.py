@@ -41,7 +41,8 @@ SHIPPED_CHECKPOINTS = {
     'navigation1': Path('results/pilot_2M/runs/navigation1__reff__1/final.pt'),
     'fading1': Path('results/pilot_2M/runs/fading1__reff__1/final.pt'),
 }
-"""The reff checkpoint the demo runs for each task, relative to the repository: seed 1 of
+"""The reff checkpoint the demo runs for each task, relative to the repository root (where
+``make demo`` runs it; elsewhere give --checkpoint): seed 1 of
 the pilot grid (the paper's setting, 2M steps; its metrics.csv beside it, its config
 inside). Tasks without one need --checkpoint."""
 

@@ -31,6 +31,7 @@ from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
     trained_robot_model)
+from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
 from reff_ros.node_runner import EXECUTORS, PARENT_PID_VARIABLE
 from reff_sim.tasks import task_spec
@@ -63,12 +64,12 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
         'sim_node': command('reff_sim.sim_node', dict({
             'task': args.task, 'level': str(args.level), 'seed': str(args.seed),
             'rate': str(args.rate), 'lockstep': lockstep, 'session': session},
-            **_trained_setting(checkpoint, trained), **({
+            **trained_setting(checkpoint, trained), **({
                 'max_episode_steps': str(args.max_episode_steps)}
                 if getattr(args, 'max_episode_steps', None) else {}))),
         'reward_node': command('reff_reward_ros.reward_node', {
             'categories': categories, 'use_step_records': 'true', 'reliable': lockstep,
-            'max_dist': '3.0', 'session': session}),
+            'max_dist': str(DEFAULTS.max_dist), 'session': session}),
         'policy_node': command('reff_policy.policy_node', dict({
             'checkpoint': str(checkpoint), 'lockstep': lockstep, 'use_step_records': 'true',
             'session': session},
@@ -76,7 +77,11 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
     }
 
 
-def _trained_setting(checkpoint: Path, trained: bool) -> dict[str, str]:
+def trained_setting(checkpoint: Path, trained: bool = True) -> dict[str, str]:
+    """Return the robot, fade and layouts ``checkpoint`` was trained with ({} if not ``trained``).
+
+    A policy is only as good as the dynamics it learnt: the simulator runs those.
+    """
     if not trained:
         return {}
     _, _, extra = load_checkpoint(checkpoint)

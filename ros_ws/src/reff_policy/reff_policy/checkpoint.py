@@ -17,6 +17,7 @@ import tempfile
 import torch
 
 from reff_policy.actor_critic import ActorCritic
+from reff_sim.contract import SENSOR_SIZE
 from reff_sim.tasks import split_task_name
 
 FORMAT = 'reff-policy-1'
@@ -30,7 +31,7 @@ class ObservationLayout:
     """The task ('navigation', 'building', 'fading'), or the Gymnasium id of a gym_env run."""
     categories: tuple[str, ...]
     num_bins: int
-    sensor_size: int = 12
+    sensor_size: int = SENSOR_SIZE
     level: int | None = None
     """The task's level (0-2); None for a Gymnasium id."""
 

@@ -54,10 +54,9 @@ from reff_ros.lockstep import ObservationGate
 from reff_ros.node_runner import spin_node
 from reff_ros.stamp_groups import StampGroups
 from reff_ros.step_record import read_record, record_problem
-from reff_sim.contract import action_to_velocity, sensor_vector
-
 # The action scale and magnetometer unit are the simulator's, so a policy trained in it
 # reads and drives the topics exactly as it read and drove the env.
+from reff_sim.contract import action_to_velocity, sensor_vector
 
 
 class PolicyNode(Node):
