@@ -336,7 +336,9 @@ def test_chaos_a_stranger_changes_nothing_and_every_foreign_message_is_counted(
         if in_session(stamp, stranger.session) and stamp not in seen:
             seen.add(stamp)
             own.append(message)
-    assert len(own) == len(disturbed['records']) - 11
+    # A stall (the simulator publishing an observation again) would add a duplicate: say so.
+    stalls = latest_status(disturbed['diagnostics'], 'sim_node: commands').get('stalls')
+    assert len(own) == len(disturbed['records']) - 11, f'stalls: {stalls}'
     records = [read_record(m) for m in own]
     reference = [read_record(m) for m in undisturbed['records']]
     assert len(records) >= steps

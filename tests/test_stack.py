@@ -19,6 +19,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import LaserScan
+import torch
 
 from reff_reward_ros.reward_node import RewardNode
 from reff_ros import qos
@@ -247,3 +248,36 @@ def test_the_simulator_runs_the_robot_and_fade_a_checkpoint_was_trained_with(tmp
     # A random policy (no checkpoint given) runs the simulator's defaults.
     assert not any(p.startswith(('robot_model', 'fade_mode', 'layout_mode'))
                    for p in sim_parameters({}, False))
+
+
+def test_the_stacks_random_policy_follows_its_seed(tmp_path):
+    from reff_bringup.stack import write_random_policy
+    from reff_policy.checkpoint import load_checkpoint
+
+    def weights(seed: int, name: str) -> list:
+        model, _, _ = load_checkpoint(write_random_policy(tmp_path / name, 'navigation', 1, seed))
+        return [p.detach() for p in model.parameters()]
+
+    first, again, other = weights(3, 'a.pt'), weights(3, 'b.pt'), weights(4, 'c.pt')
+    assert all(torch.equal(a, b) for a, b in zip(first, again))
+    assert not all(torch.equal(a, b) for a, b in zip(first, other))
+
+
+def train_online(tmp_path: Path, executor: str) -> dict:
+    output = tmp_path / f'{executor}.pt'
+    run = subprocess.run(
+        [str(BIN / 'reff_stack'), '--lockstep', '--train', '--total-steps', '512',
+         '--rollout-steps', '256', '--max-episode-steps', '60', '--seed', '5',
+         '--executor', executor, '--output', str(output)],
+        capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain())))
+    assert run.returncode == 0, run.stdout + run.stderr
+    return torch.load(output, weights_only=True)['state_dict']
+
+
+@pytest.mark.slow
+def test_online_training_over_topics_repeats_with_one_seed_under_either_executor(tmp_path):
+    """Lockstep makes the run independent of timing: the same weights, whichever executor."""
+    single, events = train_online(tmp_path, 'single_threaded'), train_online(tmp_path, 'events')
+    assert single.keys() == events.keys()
+    assert all(torch.equal(single[k], events[k]) for k in single)

@@ -26,6 +26,7 @@ setup(
             'reff_train = reff_policy.train:main',
             'reff_evaluate = reff_policy.evaluate:main',
             'reff_benchmark = reff_policy.benchmark:main',
+            'reff_tune = reff_policy.tuning:main',
         ],
     },
 )

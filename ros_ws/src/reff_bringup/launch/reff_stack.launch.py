@@ -2,7 +2,7 @@
 What ``reff_stack`` starts, for ``ros2 launch`` on a full ROS 2 install.
 
     ros2 launch reff_bringup reff_stack.launch.py [task:=navigation] [level:=1] [lockstep:=true]
-        [checkpoint:=PATH] [executor:=events] [params_file:=PATH] ...
+        [checkpoint:=PATH] [executor:=single_threaded] [params_file:=PATH] ...
 
 Starts sim_node (reff_sim), reward_node (reff_reward_ros) and policy_node
 (reff_policy) with the parameters ``reff_stack`` gives them (``node_commands`` in
@@ -34,7 +34,7 @@ from reff_policy.checkpoint import (
     trained_robot_model)
 from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
-from reff_ros.node_runner import EXECUTORS, PARENT_PID_VARIABLE
+from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE
 from reff_sim.tasks import task_spec
 
 READY_TIMEOUT = 300.0
@@ -48,7 +48,7 @@ ARGUMENTS = [
     ('lockstep', 'false', 'advance one step per policy command (no samples lost)'),
     ('checkpoint', '', 'policy checkpoint; a random policy if empty'),
     ('max_episode_steps', '0', "the simulator's time limit (0: the task's 1000)"),
-    ('executor', 'single_threaded', "the nodes' executor: " + ' or '.join(EXECUTORS)),
+    ('executor', NODE_EXECUTOR, "the nodes' executor: " + ' or '.join(EXECUTORS)),
     ('train', 'false', 'train the policy over the topics (needs lockstep:=true)'),
     ('total_steps', '100000', 'online training: transitions to learn from'),
     ('rollout_steps', '2048', 'online training: transitions per PPO update'),

@@ -7,7 +7,7 @@
 # child_frame_id) when the goal is given in the odometry's frame.
 reward_node:
   ros__parameters:
-    executor: single_threaded
+    executor: events
     categories: [obstacles]
     goal_category: ''                  # the goal comes from goal_point, not from a scan
     max_dist: 3.0                      # m where a vicinity reaches 0 (0: each scan's range_max)

@@ -6,7 +6,7 @@
 # not declare would be ignored silently, so tests/test_bringup.py checks each against the node.
 sim_node:
   ros__parameters:
-    executor: single_threaded          # or events (docs/nodes.md, Executors)
+    executor: events                   # or single_threaded (docs/nodes.md, Executors)
     task: navigation                   # navigation, building or fading
     level: 1
     seed: 0
@@ -30,7 +30,7 @@ sim_node:
 
 reward_node:
   ros__parameters:
-    executor: single_threaded
+    executor: events
     categories: [buttons, goal, hazards, gremlins]   # the task's (navigation1's here)
     goal_category: goal
     tau: 0.1
@@ -57,7 +57,7 @@ reward_node:
 
 policy_node:
   ros__parameters:
-    executor: single_threaded
+    executor: events
     checkpoint: ''                     # required: give it with -p checkpoint:=PATH
     categories: ['']                   # [''] takes the checkpoint's
     reliable: false

@@ -27,13 +27,15 @@ import tempfile
 import threading
 import time
 
+import torch
+
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
     trained_robot_model)
 from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
-from reff_ros.node_runner import EXECUTORS, PARENT_PID_VARIABLE
+from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE
 from reff_sim.tasks import task_spec
 
 
@@ -51,7 +53,7 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
     session = new_session()
     categories = '[' + ','.join(f"'{c}'" for c in spec.categories) + ']'
 
-    executor = getattr(args, 'executor', 'single_threaded')
+    executor = getattr(args, 'executor', NODE_EXECUTOR)
 
     # launch/reff_stack.launch.py sets the same parameters (tests/test_bringup.py compares).
     def command(module: str, parameters: dict[str, str]) -> list[str]:
@@ -117,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--duration', type=float, default=None,
                         help='stop this many seconds after every node is up (default: run until '
                              'Ctrl-C)')
-    parser.add_argument('--executor', choices=EXECUTORS, default='single_threaded',
+    parser.add_argument('--executor', choices=EXECUTORS, default=NODE_EXECUTOR,
                         help="the nodes' executor: the SingleThreadedExecutor or rclpy's "
                              'experimental EventsExecutor (docs/nodes.md)')
     training = parser.add_argument_group('online training (policy_node mode:=train)')
@@ -236,6 +238,18 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[st
     return codes
 
 
+def write_random_policy(path: Path, task: str, level: int, seed: int) -> Path:
+    """Write the randomly initialised policy the stack runs (or trains) without a checkpoint.
+
+    Its weights follow ``seed``, so that one ``--seed`` repeats an online training run.
+    """
+    spec = task_spec(task, level)
+    layout = ObservationLayout(spec.task, spec.categories, 32, level=spec.level)
+    torch.manual_seed(seed)
+    save_checkpoint(path, ActorCritic(layout.size), layout, {'note': 'randomly initialised'})
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the stack until Ctrl-C or the duration passes; return non-zero if a node failed."""
     parser = build_parser()
@@ -250,11 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix='reff_stack_') as scratch:
         checkpoint = args.checkpoint
         if checkpoint is None:
-            spec = task_spec(args.task, args.level)
-            layout = ObservationLayout(spec.task, spec.categories, 32, level=spec.level)
-            checkpoint = Path(scratch) / 'random_policy.pt'
-            save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
-                            {'note': 'randomly initialised'})
+            checkpoint = write_random_policy(Path(scratch) / 'random_policy.pt', args.task,
+                                             args.level, args.seed)
         processes = NodeProcesses()
         failed = None
         try:

@@ -25,6 +25,7 @@ import warnings
 
 import numpy as np
 
+from reff_policy.config import METHODS
 from reff_policy.evaluate import (
     evaluate_checkpoint, figures, loss_plateau, markdown_table, random_policy_key,
     random_policy_visibility, summarise)
@@ -52,7 +53,18 @@ def train_arguments(task: str, method: str, seed: int, args: argparse.Namespace)
     family, level = split_task_name(task)
     return ['--task', family, '--level', str(level), '--method', method, '--seed', str(seed),
             '--total-steps', str(args.total_steps), '--output', str(args.runs.resolve())
-            ] + args.train_args.split()
+            ] + args.train_args.split() + method_options(args).get(method, [])
+
+
+def method_options(args: argparse.Namespace) -> dict[str, list[str]]:
+    """Return ``--method-args``' options by method (``METHOD='OPTIONS'`` items)."""
+    options = {}
+    for item in getattr(args, 'method_args', None) or []:
+        method, separator, text = item.partition('=')
+        if not separator or not method:
+            raise ValueError(f"--method-args takes METHOD='OPTIONS' items, got {item!r}")
+        options.setdefault(method, []).extend(text.split())
+    return options
 
 
 def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> None:
@@ -385,6 +397,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--jobs', type=int, default=2, help='runs trained at once')
     parser.add_argument('--train-args', default='',
                         help="more reff_train options, e.g. '--num-envs 4 --rollout-steps 200'")
+    parser.add_argument('--method-args', nargs='+', default=[], metavar="METHOD='OPTIONS'",
+                        help='reff_train options for one method only, after --train-args, e.g. '
+                             "reff='--alpha 2.5' (reff_tune's best.json prints them)")
     parser.add_argument('--runs', type=Path, default=Path('runs'))
     parser.add_argument('--output', type=Path, default=Path('results'))
     parser.add_argument('--backend', choices=('local', 'ray'), default='local',
@@ -403,6 +418,12 @@ def main(argv: list[str] | None = None) -> int:
                         help='train nothing: report the runs that have finished, say which '
                              'are missing')
     args = parser.parse_args(argv)
+    try:
+        unknown = set(method_options(args)) - set(METHODS)
+    except ValueError as error:
+        parser.error(str(error))
+    if unknown:
+        parser.error(f'--method-args names unknown methods: {", ".join(sorted(unknown))}')
     args.runs.mkdir(parents=True, exist_ok=True)
     args.output.mkdir(parents=True, exist_ok=True)
     grid = [(t, m, s) for t in args.tasks for m in args.methods for s in args.seeds]

@@ -124,8 +124,12 @@ def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
 
 EXECUTORS = ('single_threaded', 'events')
 """The executors a node can spin on (its ``executor`` parameter): the SingleThreadedExecutor
-(the default) or rclpy's experimental EventsExecutor (dispatch in C++: faster; whether it
-changes what online training learns from is not settled yet, docs/nodes.md)."""
+or rclpy's experimental EventsExecutor (dispatch in C++)."""
+
+NODE_EXECUTOR = 'events'
+"""What sim_node, reward_node and policy_node spin on unless told: the EventsExecutor, faster
+than the SingleThreadedExecutor and, in lockstep, giving the same online training bit for bit
+(docs/nodes.md, Executors); the recorder cannot use it."""
 
 
 def make_executor(node: Node, default: str = 'single_threaded',
@@ -153,7 +157,7 @@ def make_executor(node: Node, default: str = 'single_threaded',
 
 
 def _spin(node: Node) -> int:
-    executor = make_executor(node)
+    executor = make_executor(node, NODE_EXECUTOR)
     # A bounded wait: Python runs the signal handler only between waits. A node that
     # sets ``finished`` (policy_node after online training) ends the loop.
     while not getattr(node, 'finished', False):

@@ -1,0 +1,161 @@
+"""
+reff_tune: one tuning budget for every method, the same small grid around each one's weight.
+
+Each method's exploration weight (its bonus weight where it has one, otherwise the knob
+that sets how much it departs from PPO) is tried at the same factors of its default,
+on one task and the same seeds and budget for all, through ``reff_benchmark``'s runs
+(an interrupted grid continues; finished runs are reused). The best value of each
+method, by mean success over the seeds and then the median episode length, is written
+to ``<output>/best.json`` with the ``reff_benchmark --method-args`` that carries it
+forward, and ``<output>/report.md`` tabulates the whole grid. No method gets a value
+outside the grid, and no method gets more runs than another.
+"""
+
+import argparse
+from dataclasses import dataclass
+import json
+from pathlib import Path
+import shlex
+import sys
+
+from reff_policy import benchmark
+
+
+@dataclass(frozen=True)
+class Knob:
+    """The option a method is tuned on."""
+
+    option: str
+    """reff_train's option."""
+    default: float
+    """Its default, the grid's centre."""
+    what: str
+    """What it weighs, and where the default comes from."""
+    ceiling: float | None = None
+    """The largest meaningful value (a probability's 1), where there is one."""
+
+
+KNOBS = {
+    'reff': Knob('--alpha', 10.0, 'weight of r_int (the paper, Table 2)'),
+    'ppo_ent': Knob('--entropy-coefficient', 0.01, 'entropy bonus (ours: a common PPO value)'),
+    'srl_std': Knob('--srl-eta0', 0.001, "surprisal bonus eta_0 (the authors' code)"),
+    'srl_diff': Knob('--srl-eta0', 0.001, "surprisal bonus eta_0 (the authors' code)"),
+    'ngu': Knob('--ngu-weight', 0.3, 'intrinsic weight beta (the NGU paper)'),
+    'aim': Knob('--aim-weight', 1.0, "weight of AIM's reward (the authors' code pays it alone)"),
+    'mega': Knob('--mega-probability', 1.0,
+                 "share of episodes driven to a behaviour goal (mrl's, every episode)",
+                 ceiling=1.0),
+    'gcpo': Knob('--gcpo-kl-coefficient', 0.1, "KL pull toward the cloned policy (the authors')"),
+}
+"""Every method's knob; plain PPO has none and runs once per seed as the reference."""
+
+FACTORS = (0.25, 1.0, 4.0)
+"""The grid, as factors of each default (a probability's ceiling caps it: 1/16, 1/4, 1)."""
+
+
+def grid_values(knob: Knob, factors: tuple[float, ...] = FACTORS) -> list[float]:
+    """Return the values a knob is tried at: the factors of its default, capped below a ceiling.
+
+    A capped knob (a probability at its ceiling of 1) shifts the grid down so that it keeps
+    as many distinct points as the others: 1/16, 1/4 and 1 of the ceiling for the factors
+    1/4, 1 and 4.
+    """
+    values = [knob.default * f for f in factors]
+    if knob.ceiling is not None and max(values) > knob.ceiling:
+        shift = knob.ceiling / max(values)
+        values = [v * shift for v in values]
+    return [float(f'{v:.6g}') for v in values]
+
+
+def point_name(method: str, value: float) -> str:
+    """Return the runs folder name of one grid point, e.g. 'reff__alpha_2.5'."""
+    return f'{method}__{KNOBS[method].option.lstrip("-").replace("-", "_")}_{value:g}'
+
+
+def best_point(points: dict[float, dict]) -> float:
+    """Return the value with the highest mean success, then the shortest median episode."""
+    return min(points, key=lambda v: (-points[v]['success_rate'], points[v]['timesteps_median'],
+                                      v))
+
+
+def method_args(best: dict[str, float]) -> list[str]:
+    """Return ``reff_benchmark --method-args`` items that carry the chosen values forward."""
+    return [f'{m}={KNOBS[m].option} {v:g}' for m, v in sorted(best.items())]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Train the tuning grid, pick each method's value, write the report."""
+    parser = argparse.ArgumentParser(prog='reff_tune', description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--task', default='navigation1')
+    parser.add_argument('--methods', nargs='+', default=['ppo', *KNOBS],
+                        choices=['ppo', *KNOBS])
+    parser.add_argument('--factors', nargs='+', type=float, default=list(FACTORS),
+                        help="the grid, as factors of each knob's default")
+    parser.add_argument('--seeds', nargs='+', type=int, default=[1, 2])
+    parser.add_argument('--total-steps', type=int, default=500_000)
+    parser.add_argument('--episodes', type=int, default=100, help='evaluation episodes per run')
+    parser.add_argument('--jobs', type=int, default=2, help='runs trained at once')
+    parser.add_argument('--train-args', default='',
+                        help='more reff_train options for every run (before the knob)')
+    parser.add_argument('--output', type=Path, default=Path('results/tuning'))
+    parser.add_argument('--no-train', action='store_true',
+                        help='train nothing: report the grid points that have finished')
+    args = parser.parse_args(argv)
+    common = ['--tasks', args.task, '--seeds', *map(str, args.seeds), '--total-steps',
+              str(args.total_steps), '--episodes', str(args.episodes), '--jobs', str(args.jobs)]
+    if args.no_train:
+        common.append('--no-train')
+    rows, best = [], {}
+    for method in args.methods:
+        knob = KNOBS.get(method)
+        values = grid_values(knob, tuple(args.factors)) if knob else [None]
+        points = {}
+        for value in values:
+            name = point_name(method, value) if knob else method
+            extra = ['--train-args', f'{args.train_args} {knob.option} {value:g}'.strip()
+                     if knob else args.train_args]
+            folder = args.output / name
+            benchmark.main(['--methods', method, *common, *extra, '--runs',
+                            str(folder / 'runs'), '--output', str(folder)])
+            summary = json.loads((folder / 'results.json').read_text()).get(args.task, {})
+            if method not in summary:
+                continue
+            result = summary[method]
+            points[value] = result
+            rows.append((method, knob.option if knob else '', value, result))
+        if knob and points:
+            best[method] = best_point(points)
+    (args.output / 'best.json').write_text(json.dumps(
+        {'task': args.task, 'seeds': args.seeds, 'total_steps': args.total_steps,
+         'factors': args.factors, 'best': best, 'method_args': method_args(best)}, indent=2))
+    (args.output / 'report.md').write_text(report(args, rows, best))
+    print((args.output / 'report.md').read_text())
+    return 0
+
+
+def report(args: argparse.Namespace, rows: list[tuple], best: dict[str, float]) -> str:
+    """Return the grid's table and the values taken forward, as markdown."""
+    lines = [f'# Tuning grid: {args.task}, seeds {", ".join(map(str, args.seeds))}, '
+             f'{args.total_steps:,} steps a run, {args.episodes} evaluation episodes a run\n',
+             f'Each knob at {", ".join(f"{f:g}" for f in args.factors)} x its default; the best '
+             'by mean success, then median timesteps (`reff_tune`).\n',
+             '| method | option | value | chosen | success % | median timesteps (p25; p75) | '
+             'per seed (success / median) |', '|---|---|---|---|---|---|---|']
+    for method, option, value, result in rows:
+        per_seed = ', '.join(f'{s["success_rate"]:.1f} / {s["timesteps_median"]:g}'
+                             for _, s in sorted(result['per_seed'].items()))
+        chosen = 'yes' if method in best and best[method] == value else ''
+        shown = '' if value is None else f'{value:g}'
+        lines.append(f'| {method} | {option} | {shown} | {chosen} | '
+                     f'{result["success_rate"]:.1f} | {result["timesteps_median"]:g} '
+                     f'({result["timesteps_p25"]:g}; {result["timesteps_p75"]:g}) | {per_seed} |')
+    if best:
+        items = ' '.join(shlex.quote(a) for a in method_args(best))
+        lines += ['', 'Taken forward: `reff_benchmark --method-args ' + items + ' ...`', '',
+                  'Knobs: ' + '; '.join(f'{m} `{k.option}` ({k.what}, default {k.default:g})'
+                                        for m, k in KNOBS.items() if m in args.methods) + '.']
+    return '\n'.join(lines) + '\n'
+
+
+if __name__ == '__main__':
+    sys.exit(main())

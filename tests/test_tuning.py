@@ -1,0 +1,68 @@
+"""reff_tune: the same grid for every method, the best value carried forward."""
+
+import argparse
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from reff_policy import benchmark
+from reff_policy.config import METHODS, parser_for, TrainConfig
+from reff_policy.tuning import best_point, grid_values, Knob, KNOBS, main, method_args, point_name
+
+
+def test_every_method_but_plain_ppo_has_a_knob_that_reff_train_takes():
+    assert set(KNOBS) == set(METHODS) - {'ppo'}
+    parser = parser_for(TrainConfig, 'reff_train')
+    options = {a for action in parser._actions for a in action.option_strings}
+    assert {k.option for k in KNOBS.values()} <= options
+
+
+def test_the_grid_is_the_same_factors_of_each_default_a_ceiling_shifting_it_down():
+    assert grid_values(Knob('--alpha', 10.0, '')) == [2.5, 10.0, 40.0]
+    assert grid_values(Knob('--p', 1.0, '', ceiling=1.0)) == [0.0625, 0.25, 1.0]
+    assert grid_values(Knob('--p', 0.1, '', ceiling=1.0)) == [0.025, 0.1, 0.4]
+    assert all(len(grid_values(k)) == 3 for k in KNOBS.values())
+    assert point_name('reff', 2.5) == 'reff__alpha_2.5'
+    assert point_name('mega', 0.0625) == 'mega__mega_probability_0.0625'
+
+
+def test_the_best_point_is_the_most_successful_then_the_quickest():
+    points = {1.0: {'success_rate': 90.0, 'timesteps_median': 80.0},
+              4.0: {'success_rate': 95.0, 'timesteps_median': 120.0},
+              0.25: {'success_rate': 95.0, 'timesteps_median': 100.0}}
+    assert best_point(points) == 0.25
+    points[4.0]['timesteps_median'] = 100.0  # a tie: the smaller value
+    assert best_point(points) == 0.25
+
+
+def test_method_args_reach_only_their_method_after_the_common_options():
+    items = method_args({'reff': 2.5, 'aim': 4.0})
+    assert items == ['aim=--aim-weight 4', 'reff=--alpha 2.5']
+    args = argparse.Namespace(total_steps=10, runs=Path('runs'), train_args='--num-envs 2',
+                              method_args=items)
+    reff = benchmark.train_arguments('navigation1', 'reff', 1, args)
+    assert reff[-4:] == ['--num-envs', '2', '--alpha', '2.5']
+    assert '--aim-weight' not in benchmark.train_arguments('navigation1', 'ppo', 1, args)
+    with pytest.raises(SystemExit):
+        benchmark.main(['--method-args', 'nonsense=--alpha 1', '--no-train'])
+    with pytest.raises(SystemExit):
+        benchmark.main(['--method-args', '--alpha 1', '--no-train'])
+
+
+def test_a_tiny_grid_trains_each_value_and_carries_the_best_forward(tmp_path):
+    small = '--num-envs 2 --rollout-steps 64 --minibatch-size 64 --max-episode-steps 60'
+    assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',
+                 '--factors', '0.5', '2', '--total-steps', '128', '--episodes', '2',
+                 '--train-args', small, '--output', str(tmp_path)]) == 0
+    for alpha in (5.0, 20.0):
+        run = tmp_path / point_name('reff', alpha) / 'runs' / 'navigation0__reff__1'
+        config = json.loads(torch.load(run / 'final.pt', weights_only=True)['extra']['config'])
+        assert (config['reward']['alpha'], config['num_envs']) == (alpha, 2)
+    best = json.loads((tmp_path / 'best.json').read_text())
+    assert set(best['best']) == {'reff'} and best['best']['reff'] in (5.0, 20.0)
+    assert best['method_args'] == [f"reff=--alpha {best['best']['reff']:g}"]
+    report = (tmp_path / 'report.md').read_text()
+    assert report.count('| reff | --alpha |') == 2
+    assert report.count('| yes |') == 1
