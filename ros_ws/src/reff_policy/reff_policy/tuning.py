@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--factors', nargs='+', type=float, default=list(FACTORS),
                         help="the grid, as factors of each knob's default")
     parser.add_argument('--seeds', nargs='+', type=int, default=[1, 2])
-    parser.add_argument('--total-steps', type=int, default=500_000)
+    parser.add_argument('--total-steps', type=int, default=1_000_000)
     parser.add_argument('--episodes', type=int, default=100, help='evaluation episodes per run')
     parser.add_argument('--jobs', type=int, default=2, help='runs trained at once')
     parser.add_argument('--train-args', default='',
