@@ -64,6 +64,7 @@ bench: $(STAMP)
 	$(VPY) bench/bench_point_dynamics.py
 	$(VPY) bench/bench_nodes.py
 	$(VPY) bench/bench_bags.py
+	$(VPY) bench/bench_online.py
 	$(VPY) bench/bench_train.py
 	$(VPY) bench/bench_baselines.py
 	$(VPY) bench/bench_ppo_peer.py

@@ -5,8 +5,9 @@ Benchmark of the bag layer: recorder throughput over DDS, and BagWriter against 
    (32 beams, like the simulator's) that this process publishes at a fixed rate
    for a few seconds; it prints what was published, what the recorder received
    and wrote (none may be lost: target >= 10,000 messages/s), and the recorder's
-   CPU use during the burst (from /proc); once per executor (its ``executor``
-   parameter: rclpy's EventsExecutor, the default, and the SingleThreadedExecutor).
+   CPU use during the burst (from /proc); once per executor named with ``--executors``
+   (its ``executor`` parameter; the default, the SingleThreadedExecutor, is the only one
+   the recorder takes: rclpy's EventsExecutor gives it no message info).
 2. In-process writing speed of the same serialized messages into an MCAP bag:
    reff_bags.BagWriter against rosbags' rosbag2 Writer (the peer), as a ratio.
 
@@ -127,7 +128,7 @@ def main() -> None:
     """Print the benchmark's figures."""
     parser = argparse.ArgumentParser(description='bag benchmark')
     parser.add_argument('--rates', type=float, nargs='+', default=[2000.0, 5000.0, 10000.0])
-    parser.add_argument('--executors', nargs='+', default=['events', 'single_threaded'])
+    parser.add_argument('--executors', nargs='+', default=['single_threaded'])
     parser.add_argument('--seconds', type=float, default=5.0)
     parser.add_argument('--writes', type=int, default=100_000)
     args = parser.parse_args()

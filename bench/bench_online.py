@@ -123,12 +123,17 @@ def in_process(updates: int, rollout: int) -> float:
     return (updates - 1) * rollout / (time.perf_counter() - start)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    """Measure the in-process peer, then the stack on each executor; print the ratios."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--updates', type=int, default=3)
+    parser.add_argument('--updates', type=int, default=3,
+                        help='PPO updates per run; the rate is taken after the first (>= 2)')
     parser.add_argument('--rollout-steps', type=int, default=1024)
-    parser.add_argument('--executors', nargs='+', default=['single_threaded', 'events'])
-    args = parser.parse_args()
+    parser.add_argument('--executors', nargs='+', default=['single_threaded', 'events'],
+                        choices=['single_threaded', 'events'])
+    args = parser.parse_args(argv)
+    if args.updates < 2:
+        parser.error('--updates must be at least 2: the rate is measured between updates')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     peer = in_process(args.updates, args.rollout_steps)
     print(f'in-process OnlinePPO + reward core: {peer:8.1f} env steps/s (the peer)')
@@ -143,7 +148,8 @@ def main() -> None:
               + f' (sum {sum(cpu.values()):.2f})')
     if {'single_threaded', 'events'} <= rates.keys():
         print(f"events / single_threaded: {rates['events'] / rates['single_threaded']:.2f}x")
+    return 0
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

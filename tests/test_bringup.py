@@ -25,6 +25,7 @@ import yaml
 
 from conftest import REPO
 from reff_bringup.stack import build_parser
+from reff_ros.node_runner import NODE_EXECUTOR
 from ros_helpers import finish, fresh_domain, ros_context, spin_until
 
 BRINGUP = REPO / 'ros_ws' / 'src' / 'reff_bringup'
@@ -118,6 +119,14 @@ def test_the_launch_file_takes_every_reff_stack_option():
             and getattr(call.func, 'id', None) == 'LaunchConfiguration'
             and isinstance(call.args[0], ast.Constant)}
     assert read <= arguments | {'launch-prefix'}
+
+
+def test_the_launch_file_writes_its_random_policy_as_reff_stack_does():
+    # The same seeded writer, so that a launched online training repeats as reff_stack's does.
+    tree = ast.parse(LAUNCH.read_text())
+    called = {getattr(call.func, 'id', None) for call in ast.walk(tree)
+              if isinstance(call, ast.Call)}
+    assert 'write_random_policy' in called and not {'ActorCritic', 'save_checkpoint'} & called
 
 
 # ------------------------------------------------------------------ the parameter files
@@ -245,3 +254,9 @@ def test_real_robot_yaml_configures_reward_node_for_a_lidar(nodes):
     held = process.parameters()
     assert set(expected) <= set(held) - RCLPY_OWN
     assert {k: held[k] for k in expected} == expected
+
+
+def test_a_node_started_without_parameters_spins_on_the_default_executor(nodes):
+    process = nodes('reward_node')
+    process.wait_for('listening on')
+    assert process.parameters()['executor'] == NODE_EXECUTOR == 'events'

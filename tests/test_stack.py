@@ -278,6 +278,11 @@ def train_online(tmp_path: Path, executor: str) -> dict:
 @pytest.mark.slow
 def test_online_training_over_topics_repeats_with_one_seed_under_either_executor(tmp_path):
     """Lockstep makes the run independent of timing: the same weights, whichever executor."""
+    from reff_bringup.stack import write_random_policy
     single, events = train_online(tmp_path, 'single_threaded'), train_online(tmp_path, 'events')
     assert single.keys() == events.keys()
     assert all(torch.equal(single[k], events[k]) for k in single)
+    # And it learnt: the weights moved from the seed's random policy.
+    start = torch.load(write_random_policy(tmp_path / 'start.pt', 'navigation', 1, 5),
+                       weights_only=True)['state_dict']
+    assert not all(torch.equal(start[k], single[k]) for k in start)

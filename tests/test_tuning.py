@@ -28,16 +28,29 @@ def test_the_grid_is_the_same_factors_of_each_default_a_ceiling_shifting_it_down
     assert point_name('mega', 0.0625) == 'mega__mega_probability_0.0625'
 
 
-def test_the_best_point_is_the_most_successful_then_the_quickest():
+def test_the_best_point_is_the_most_successful_then_the_quickest_then_the_default():
     points = {1.0: {'success_rate': 90.0, 'timesteps_median': 80.0},
               4.0: {'success_rate': 95.0, 'timesteps_median': 120.0},
               0.25: {'success_rate': 95.0, 'timesteps_median': 100.0}}
-    assert best_point(points) == 0.25
-    points[4.0]['timesteps_median'] = 100.0  # a tie: the smaller value
-    assert best_point(points) == 0.25
+    assert best_point(points, 1.0) == 0.25
+    # Every point failing alike moves nothing: the default stays.
+    failing = {v: {'success_rate': 0.0, 'timesteps_median': 1000.0} for v in (0.25, 1.0, 4.0)}
+    assert best_point(failing, 1.0) == 1.0
+    del failing[1.0]
+    assert best_point({0.0625: failing[0.25], 0.25: failing[4.0]}, 1.0) == 0.25
 
 
-def test_method_args_reach_only_their_method_after_the_common_options():
+def test_the_knobs_start_from_reff_trains_own_defaults():
+    config = TrainConfig()
+    assert KNOBS['reff'].default == config.reward.alpha
+    assert KNOBS['ppo_ent'].default == TrainConfig(method='ppo_ent').entropy > 0.0
+    assert (KNOBS['srl_std'].default, KNOBS['ngu'].default, KNOBS['aim'].default,
+            KNOBS['mega'].default, KNOBS['gcpo'].default) == (
+        config.srl.eta0, config.ngu.weight, config.aim.weight, config.mega.probability,
+        config.gcpo.kl_coefficient)
+
+
+def test_method_args_reach_only_their_method_after_the_common_options(tmp_path):
     items = method_args({'reff': 2.5, 'aim': 4.0})
     assert items == ['aim=--aim-weight 4', 'reff=--alpha 2.5']
     args = argparse.Namespace(total_steps=10, runs=Path('runs'), train_args='--num-envs 2',
@@ -45,10 +58,12 @@ def test_method_args_reach_only_their_method_after_the_common_options():
     reff = benchmark.train_arguments('navigation1', 'reff', 1, args)
     assert reff[-4:] == ['--num-envs', '2', '--alpha', '2.5']
     assert '--aim-weight' not in benchmark.train_arguments('navigation1', 'ppo', 1, args)
+    where = ['--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'out'), '--no-train']
     with pytest.raises(SystemExit):
-        benchmark.main(['--method-args', 'nonsense=--alpha 1', '--no-train'])
+        benchmark.main(['--method-args', 'nonsense=--alpha 1', *where])
     with pytest.raises(SystemExit):
-        benchmark.main(['--method-args', '--alpha 1', '--no-train'])
+        benchmark.main(['--method-args', '--alpha 1', *where])
+    assert not (tmp_path / 'runs').exists()
 
 
 def test_a_tiny_grid_trains_each_value_and_carries_the_best_forward(tmp_path):
@@ -66,3 +81,11 @@ def test_a_tiny_grid_trains_each_value_and_carries_the_best_forward(tmp_path):
     report = (tmp_path / 'report.md').read_text()
     assert report.count('| reff | --alpha |') == 2
     assert report.count('| yes |') == 1
+    # Reported again without training: the same choice; a value never trained is named.
+    again = tmp_path / 'again'
+    assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',
+                 '--factors', '0.5', '2', '--total-steps', '128', '--episodes', '2',
+                 '--no-train', '--output', str(again)]) == 0
+    assert json.loads((again / 'best.json').read_text())['incomplete'] == [
+        'reff__alpha_5', 'reff__alpha_20']
+    assert 'no value chosen' in (again / 'report.md').read_text()

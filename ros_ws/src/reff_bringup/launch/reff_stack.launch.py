@@ -9,7 +9,7 @@ Starts sim_node (reff_sim), reward_node (reff_reward_ros) and policy_node
 reff_bringup/stack.py): one session name for the three, the task's LiDAR
 categories, the robot, fade and layout a given checkpoint was trained with, and
 policy_node's online training with ``train:=true`` (needs ``lockstep:=true``).
-Without a checkpoint it writes a randomly initialised policy, as reff_stack does.
+Without a checkpoint it writes a randomly initialised policy from ``seed``, as reff_stack does.
 ``params_file`` (e.g. this package's params/sim.yaml) is applied first: the launch
 arguments win for the parameters they set. ``reff_stack --duration`` has no
 counterpart; stop the launch with Ctrl-C.
@@ -27,11 +27,9 @@ from launch.event_handlers import OnProcessIO, OnShutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from reff_bringup.stack import READY_LINES
-from reff_policy.actor_critic import ActorCritic
+from reff_bringup.stack import READY_LINES, write_random_policy
 from reff_policy.checkpoint import (
-    load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
-    trained_robot_model)
+    load_checkpoint, trained_fade_mode, trained_layout_mode, trained_robot_model)
 from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
 from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE
@@ -43,7 +41,8 @@ READY_TIMEOUT = 300.0
 ARGUMENTS = [
     ('task', 'navigation', 'navigation, building or fading'),
     ('level', '1', '0, 1 or 2'),
-    ('seed', '0', "the simulator's first seed"),
+    ('seed', '0', "the simulator's first seed, the random policy's weights (no checkpoint) and, "
+     'plus 1, online training'),
     ('rate', '50.0', 'sim steps per second (not in lockstep)'),
     ('lockstep', 'false', 'advance one step per policy command (no samples lost)'),
     ('checkpoint', '', 'policy checkpoint; a random policy if empty'),
@@ -91,10 +90,7 @@ def _nodes(context: object) -> list:
         checkpoint = Path(value['checkpoint']).resolve()
     else:
         scratch = tempfile.mkdtemp(prefix='reff_launch_')
-        checkpoint = Path(scratch) / 'random_policy.pt'
-        layout = ObservationLayout(spec.task, spec.categories, 32, level=spec.level)
-        save_checkpoint(checkpoint, ActorCritic(layout.size), layout,
-                        {'note': 'randomly initialised'})
+        checkpoint = write_random_policy(Path(scratch) / 'random_policy.pt', task, level, seed)
         actions.append(RegisterEventHandler(OnShutdown(
             on_shutdown=lambda event, context: shutil.rmtree(scratch, ignore_errors=True))))
     # One session name for the three: reward_node and policy_node follow the simulator

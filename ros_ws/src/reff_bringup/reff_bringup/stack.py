@@ -108,7 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--task', default='navigation',
                         choices=['navigation', 'building', 'fading'])
     parser.add_argument('--level', type=int, default=1, choices=[0, 1, 2])
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--seed', type=int, default=0,
+                        help="the simulator's first seed, the random policy's weights (without "
+                             '--checkpoint) and, plus 1, online training')
     parser.add_argument('--rate', type=float, default=50.0, help='sim steps per second')
     parser.add_argument('--lockstep', action='store_true',
                         help='advance one step per policy command (no samples lost)')

@@ -14,11 +14,13 @@ outside the grid, and no method gets more runs than another.
 import argparse
 from dataclasses import dataclass
 import json
+import math
 from pathlib import Path
 import shlex
 import sys
 
 from reff_policy import benchmark
+from reff_policy.config import TrainConfig
 
 
 @dataclass(frozen=True)
@@ -28,24 +30,28 @@ class Knob:
     option: str
     """reff_train's option."""
     default: float
-    """Its default, the grid's centre."""
+    """reff_train's default for the method: the grid's factors multiply it."""
     what: str
     """What it weighs, and where the default comes from."""
     ceiling: float | None = None
     """The largest meaningful value (a probability's 1), where there is one."""
 
 
+_TRAIN = TrainConfig()
 KNOBS = {
-    'reff': Knob('--alpha', 10.0, 'weight of r_int (the paper, Table 2)'),
-    'ppo_ent': Knob('--entropy-coefficient', 0.01, 'entropy bonus (ours: a common PPO value)'),
-    'srl_std': Knob('--srl-eta0', 0.001, "surprisal bonus eta_0 (the authors' code)"),
-    'srl_diff': Knob('--srl-eta0', 0.001, "surprisal bonus eta_0 (the authors' code)"),
-    'ngu': Knob('--ngu-weight', 0.3, 'intrinsic weight beta (the NGU paper)'),
-    'aim': Knob('--aim-weight', 1.0, "weight of AIM's reward (the authors' code pays it alone)"),
-    'mega': Knob('--mega-probability', 1.0,
+    'reff': Knob('--alpha', _TRAIN.reward.alpha, 'weight of r_int (the paper, Table 2)'),
+    'ppo_ent': Knob('--entropy-coefficient', TrainConfig(method='ppo_ent').entropy,
+                    'entropy bonus (ours: a common PPO value)'),
+    'srl_std': Knob('--srl-eta0', _TRAIN.srl.eta0, "surprisal bonus eta_0 (the authors' code)"),
+    'srl_diff': Knob('--srl-eta0', _TRAIN.srl.eta0, "surprisal bonus eta_0 (the authors' code)"),
+    'ngu': Knob('--ngu-weight', _TRAIN.ngu.weight, 'intrinsic weight beta (the NGU paper)'),
+    'aim': Knob('--aim-weight', _TRAIN.aim.weight,
+                "weight of AIM's reward (the authors' code pays it alone)"),
+    'mega': Knob('--mega-probability', _TRAIN.mega.probability,
                  "share of episodes driven to a behaviour goal (mrl's, every episode)",
                  ceiling=1.0),
-    'gcpo': Knob('--gcpo-kl-coefficient', 0.1, "KL pull toward the cloned policy (the authors')"),
+    'gcpo': Knob('--gcpo-kl-coefficient', _TRAIN.gcpo.kl_coefficient,
+                 "KL pull toward the cloned policy (the authors')"),
 }
 """Every method's knob; plain PPO has none and runs once per seed as the reference."""
 
@@ -72,10 +78,14 @@ def point_name(method: str, value: float) -> str:
     return f'{method}__{KNOBS[method].option.lstrip("-").replace("-", "_")}_{value:g}'
 
 
-def best_point(points: dict[float, dict]) -> float:
-    """Return the value with the highest mean success, then the shortest median episode."""
+def best_point(points: dict[float, dict], default: float) -> float:
+    """Return the value with the highest mean success, then the shortest median episode.
+
+    A tie left after both (every point failing every episode, say) goes to the value nearest
+    the default, so that the grid moves a method only on evidence.
+    """
     return min(points, key=lambda v: (-points[v]['success_rate'], points[v]['timesteps_median'],
-                                      v))
+                                      abs(math.log(v / default))))
 
 
 def method_args(best: dict[str, float]) -> list[str]:
@@ -96,44 +106,57 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--episodes', type=int, default=100, help='evaluation episodes per run')
     parser.add_argument('--jobs', type=int, default=2, help='runs trained at once')
     parser.add_argument('--train-args', default='',
-                        help='more reff_train options for every run (before the knob)')
+                        help='more reff_train options for every run (before the knob); one '
+                             "option alone needs the = form, --train-args=--no-tensorboard")
     parser.add_argument('--output', type=Path, default=Path('results/tuning'))
     parser.add_argument('--no-train', action='store_true',
                         help='train nothing: report the grid points that have finished')
     args = parser.parse_args(argv)
+    args.output.mkdir(parents=True, exist_ok=True)
     common = ['--tasks', args.task, '--seeds', *map(str, args.seeds), '--total-steps',
               str(args.total_steps), '--episodes', str(args.episodes), '--jobs', str(args.jobs)]
     if args.no_train:
         common.append('--no-train')
-    rows, best = [], {}
+    rows: list[tuple[str, str, float | None, dict]] = []
+    best: dict[str, float] = {}
+    incomplete: list[str] = []
     for method in args.methods:
         knob = KNOBS.get(method)
-        values = grid_values(knob, tuple(args.factors)) if knob else [None]
+        values = (sorted(set(grid_values(knob, tuple(args.factors)))) if knob else [None])
         points = {}
         for value in values:
             name = point_name(method, value) if knob else method
-            extra = ['--train-args', f'{args.train_args} {knob.option} {value:g}'.strip()
-                     if knob else args.train_args]
             folder = args.output / name
-            benchmark.main(['--methods', method, *common, *extra, '--runs',
-                            str(folder / 'runs'), '--output', str(folder)])
-            summary = json.loads((folder / 'results.json').read_text()).get(args.task, {})
-            if method not in summary:
+            runs = folder / 'runs'
+            done = [s for s in args.seeds if benchmark.finished(
+                benchmark.run_folder(runs, args.task, method, s), args.total_steps)]
+            if args.no_train and not done:
+                incomplete.append(name)
                 continue
-            result = summary[method]
-            points[value] = result
+            # The = form: a one-word value ('--no-tensorboard') would read as an option.
+            options = f'{args.train_args} {knob.option} {value:g}' if knob else args.train_args
+            benchmark.main(['--methods', method, *common, f'--train-args={options.strip()}',
+                            '--runs', str(runs), '--output', str(folder)])
+            result = json.loads((folder / 'results.json').read_text())[args.task][method]
             rows.append((method, knob.option if knob else '', value, result))
-        if knob and points:
-            best[method] = best_point(points)
+            if result['checkpoints'] == len(args.seeds):
+                points[value] = result
+            else:
+                incomplete.append(name)
+        # Chosen only from a whole grid: every value with every seed.
+        if knob and len(points) == len(values):
+            best[method] = best_point(points, knob.default)
     (args.output / 'best.json').write_text(json.dumps(
         {'task': args.task, 'seeds': args.seeds, 'total_steps': args.total_steps,
-         'factors': args.factors, 'best': best, 'method_args': method_args(best)}, indent=2))
-    (args.output / 'report.md').write_text(report(args, rows, best))
+         'factors': args.factors, 'best': best, 'method_args': method_args(best),
+         'incomplete': incomplete}, indent=2))
+    (args.output / 'report.md').write_text(report(args, rows, best, incomplete))
     print((args.output / 'report.md').read_text())
     return 0
 
 
-def report(args: argparse.Namespace, rows: list[tuple], best: dict[str, float]) -> str:
+def report(args: argparse.Namespace, rows: list[tuple[str, str, float | None, dict]],
+           best: dict[str, float], incomplete: list[str]) -> str:
     """Return the grid's table and the values taken forward, as markdown."""
     lines = [f'# Tuning grid: {args.task}, seeds {", ".join(map(str, args.seeds))}, '
              f'{args.total_steps:,} steps a run, {args.episodes} evaluation episodes a run\n',
@@ -142,13 +165,17 @@ def report(args: argparse.Namespace, rows: list[tuple], best: dict[str, float]) 
              '| method | option | value | chosen | success % | median timesteps (p25; p75) | '
              'per seed (success / median) |', '|---|---|---|---|---|---|---|']
     for method, option, value, result in rows:
-        per_seed = ', '.join(f'{s["success_rate"]:.1f} / {s["timesteps_median"]:g}'
-                             for _, s in sorted(result['per_seed'].items()))
+        per_seed = ', '.join(f'{seed}: {s["success_rate"]:.1f} / {s["timesteps_median"]:g}'
+                             for seed, s in sorted(result['per_seed'].items(),
+                                                   key=lambda item: int(item[0])))
         chosen = 'yes' if method in best and best[method] == value else ''
         shown = '' if value is None else f'{value:g}'
         lines.append(f'| {method} | {option} | {shown} | {chosen} | '
                      f'{result["success_rate"]:.1f} | {result["timesteps_median"]:g} '
                      f'({result["timesteps_p25"]:g}; {result["timesteps_p75"]:g}) | {per_seed} |')
+    if incomplete:
+        lines += ['', 'Not finished, so no value chosen for their method: ' + ', '.join(incomplete)
+                  + '.']
     if best:
         items = ' '.join(shlex.quote(a) for a in method_args(best))
         lines += ['', 'Taken forward: `reff_benchmark --method-args ' + items + ' ...`', '',
