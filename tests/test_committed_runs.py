@@ -22,7 +22,8 @@ def test_a_committed_run_is_its_policy_its_log_and_that_policys_evaluation(folde
     _, layout, extra = load_checkpoint(folder / 'final.pt')  # weights only, no pickled code
     config = json.loads(extra['config'])
     assert 'optimizer' not in extra  # the final policy, not a resume checkpoint
-    task = f'{config["task"]}{config["level"]}'
+    # A run on a Gymnasium id (Safety-Gymnasium's own task) is named after the id.
+    task = config.get('gym_env', '').replace('/', '_') or f'{config["task"]}{config["level"]}'
     assert folder.name == f'{task}__{config["method"]}__{config["seed"]}'
     with open(folder / 'metrics.csv') as stream:
         rows = list(csv.DictReader(stream))

@@ -5,13 +5,17 @@ REFF_SAFETY_GYM_PYTHON (docs/training.md says how to make one); without it only 
 refusal is checked.
 """
 
+import gzip
+import json
 import os
 
 import numpy as np
 import pytest
 
+from reff_policy import benchmark
 from reff_policy.config import TrainConfig
-from reff_policy.safety_gym import PYTHON_VARIABLE, SafetyGymEnv
+from reff_policy.safety_gym import (
+    main, PYTHON_VARIABLE, SafetyGymEnv, summary, write_evaluation)
 from reff_policy.train import Trainer
 
 PYTHON = os.environ.get(PYTHON_VARIABLE)
@@ -56,3 +60,22 @@ def test_reff_trains_on_it_with_our_reward_core(tmp_path):
                          epochs=1, output=str(tmp_path), tensorboard=False)
     metrics = Trainer(config, quiet=True).run()
     assert metrics['global_step'] == 64 and np.isfinite(metrics['value_loss'])
+    # Evaluated on upstream's env, the records kept beside the policy.
+    final = tmp_path / 'reff_SafetyPointButton1-v0__reff__1' / 'final.pt'
+    assert main([str(final), '--episodes', '2']) == 0
+    with gzip.open(final.with_name('evaluation_2.json.gz'), 'rt') as stream:
+        stored = json.load(stream)
+    assert stored['episodes'] == 2 and len(stored['records']['timesteps']) == 2
+
+
+def test_an_evaluation_is_kept_beside_its_checkpoint_as_the_grid_keeps_its_own(tmp_path):
+    checkpoint = tmp_path / 'final.pt'
+    checkpoint.write_bytes(b'weights')
+    records = {'success': [True, False, True, True], 'timesteps': [80, 1000, 100, 120],
+               'cost': [0.0, 3.0, 1.0, 0.0]}
+    assert write_evaluation(checkpoint, 4, records) == tmp_path / 'evaluation_4.json.gz'
+    # The grid's reader takes it as its own cache (no evaluation run).
+    assert benchmark.evaluation_of(tmp_path, 4) == records
+    assert summary(records) == {'episodes': 4, 'success_rate': 75.0, 'timesteps_median': 110.0,
+                                'timesteps_p25': 95.0, 'timesteps_p75': 340.0,
+                                'cost_mean': 1.0}

@@ -15,6 +15,8 @@ with ``python -m reff_policy.safety_gym CHECKPOINT``.
 """
 
 import argparse
+import gzip
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -118,40 +120,67 @@ for _name in CATEGORIES:
 
 
 def evaluate(checkpoint: Path, episodes: int, env_id: str = 'SafetyPointButton1-v0',
-             first_seed: int = 50_000) -> dict[str, float]:
-    """Run ``episodes`` episodes of the mean action; return success % and median steps."""
+             first_seed: int = 50_000) -> dict[str, list]:
+    """Run ``episodes`` episodes of the mean action; return each one's success, steps, cost."""
     torch.set_num_threads(1)
     model, layout, _ = load_checkpoint(checkpoint)
     env = SafetyGymEnv(env_id)
-    steps, successes = [], 0
+    records: dict[str, list] = {'success': [], 'timesteps': [], 'cost': []}
     try:
         for k in range(episodes):
             observation, _ = env.reset(seed=first_seed + k)
+            cost = 0.0
             for t in range(1, 1001):
                 with torch.no_grad():
                     action = model.act_deterministic(torch.from_numpy(observation)[None])[0]
                 observation, _, terminated, truncated, info = env.step(action.numpy())
+                cost += info['cost']
                 if terminated or truncated:
                     break
-            successes += bool(info.get('success'))
-            steps.append(t)
+            records['success'].append(bool(info.get('success')))
+            records['timesteps'].append(t)
+            records['cost'].append(cost)
     finally:
         env.close()
-    return {'episodes': episodes, 'success_rate': 100.0 * successes / episodes,
+    return records
+
+
+def summary(records: dict[str, list]) -> dict[str, float]:
+    """Return success %, the median timesteps (p25; p75) and the mean cost of the records."""
+    steps = np.asarray(records['timesteps'])
+    return {'episodes': len(steps), 'success_rate': 100.0 * float(np.mean(records['success'])),
             'timesteps_median': float(np.median(steps)),
             'timesteps_p25': float(np.percentile(steps, 25)),
-            'timesteps_p75': float(np.percentile(steps, 75))}
+            'timesteps_p75': float(np.percentile(steps, 75)),
+            'cost_mean': float(np.mean(records['cost']))}
+
+
+def write_evaluation(checkpoint: Path, episodes: int, records: dict[str, list]) -> Path:
+    """Write the records beside the checkpoint as ``reff_benchmark`` caches its evaluations."""
+    path = Path(checkpoint).with_name(f'evaluation_{episodes}.json.gz')
+    digest = hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest()
+    # mtime=0: the same records give the same bytes.
+    with gzip.GzipFile(path, 'wb', mtime=0) as stream:
+        stream.write(json.dumps({'checkpoint_sha256': digest, 'episodes': episodes,
+                                 'records': records}).encode())
+    return path
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Evaluate a checkpoint trained on a Safety-Gymnasium id; print its figures as JSON."""
+    """Evaluate a checkpoint trained on a Safety-Gymnasium id; print its figures as JSON.
+
+    The per-episode records go beside the checkpoint (``evaluation_<episodes>.json.gz``,
+    the file ``reff_benchmark`` keeps for each run).
+    """
     parser = argparse.ArgumentParser(prog='python -m reff_policy.safety_gym',
                                      description=main.__doc__)
     parser.add_argument('checkpoint', type=Path)
     parser.add_argument('--episodes', type=int, default=200)
     parser.add_argument('--env-id', default='SafetyPointButton1-v0', choices=list(CATEGORIES))
     args = parser.parse_args(argv)
-    print(json.dumps(evaluate(args.checkpoint, args.episodes, args.env_id)))
+    records = evaluate(args.checkpoint, args.episodes, args.env_id)
+    write_evaluation(args.checkpoint, args.episodes, records)
+    print(json.dumps(summary(records)))
     return 0
 
 
