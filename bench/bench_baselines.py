@@ -61,6 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     methods = ['ppo'] + [m for m in args.methods if m != 'ppo']
     with tempfile.TemporaryDirectory() as folder:
+        # The first trainer of a process pays one-off costs (kernels loaded, the allocator
+        # and caches warmed): a discarded ppo run takes them, so ppo is not measured cold.
+        measure('ppo', 2, args.rollout_steps, folder + '/warm-up')
         results = {m: measure(m, args.updates, args.rollout_steps, folder) for m in methods}
     print(f'navigation1, 20 envs x {args.rollout_steps} steps per iteration, '
           f'{args.updates - 1} timed iterations each (medians)')
