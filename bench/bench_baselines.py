@@ -58,15 +58,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--updates', type=int, default=3)
     parser.add_argument('--rollout-steps', type=int, default=2000)
     parser.add_argument('--methods', nargs='+', default=list(METHODS), choices=METHODS)
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='runs of every method, taken in turn; the median run is printed')
     args = parser.parse_args(argv)
     methods = ['ppo'] + [m for m in args.methods if m != 'ppo']
     with tempfile.TemporaryDirectory() as folder:
         # The first trainer of a process pays one-off costs (kernels loaded, the allocator
         # and caches warmed): a discarded ppo run takes them, so ppo is not measured cold.
         measure('ppo', 2, args.rollout_steps, folder + '/warm-up')
-        results = {m: measure(m, args.updates, args.rollout_steps, folder) for m in methods}
+        # Runs of one method differ by up to a third from run to run at short rollouts:
+        # methods taken in turn, repeated, and each one's median run kept.
+        runs: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
+        for repeat in range(args.repeats):
+            for m in methods:
+                runs[m].append(measure(m, args.updates, args.rollout_steps,
+                                       f'{folder}/{repeat}'))
+        results = {m: {key: float(np.median([r[key] for r in found])) for key in found[0]}
+                   for m, found in runs.items()}
     print(f'navigation1, 20 envs x {args.rollout_steps} steps per iteration, '
-          f'{args.updates - 1} timed iterations each (medians)')
+          f'{args.updates - 1} timed iterations a run (medians), {args.repeats} run(s) a method '
+          '(medians)')
     print(f'  {"method":<9} {"wall s":>7} {"CPU s":>7} {"module s":>8} {"CPU / ppo":>9} '
           f'{"wall / ppo":>10}')
     base = results['ppo']
