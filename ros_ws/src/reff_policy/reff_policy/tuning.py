@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--jobs', type=int, default=2, help='runs trained at once')
     parser.add_argument('--train-args', default='',
                         help='more reff_train options for every run (before the knob); one '
-                             "option alone needs the = form, --train-args=--no-tensorboard")
+                             'option alone needs the = form, --train-args=--no-tensorboard')
     parser.add_argument('--output', type=Path, default=Path('results/tuning'))
     parser.add_argument('--no-train', action='store_true',
                         help='train nothing: report the grid points that have finished')
