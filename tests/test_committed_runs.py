@@ -29,7 +29,13 @@ def test_a_committed_run_is_its_policy_its_log_and_that_policys_evaluation(folde
         rows = list(csv.DictReader(stream))
     assert int(rows[-1]['global_step']) == extra['global_step'] >= config['total_steps']
     digest = hashlib.sha256((folder / 'final.pt').read_bytes()).hexdigest()
-    with gzip.open(folder / 'evaluation_200.json.gz', 'rt') as stream:
-        evaluation = json.load(stream)
-    assert evaluation['checkpoint_sha256'] == digest and evaluation['episodes'] == 200
-    assert len(evaluation['records']['success']) == 200
+    # 200 episodes (section 5's protocol) for the grids; the tuning grid's runs keep 100.
+    evaluations = sorted(folder.glob('evaluation_*.json.gz'))
+    assert evaluations, folder
+    for path in evaluations:
+        with gzip.open(path, 'rt') as stream:
+            evaluation = json.load(stream)
+        episodes = int(path.name.split('_')[1].split('.')[0])
+        assert evaluation['checkpoint_sha256'] == digest and evaluation['episodes'] == episodes
+        assert len(evaluation['records']['success']) == episodes
+    assert 'tuning' in folder.parts[-4] or (folder / 'evaluation_200.json.gz').is_file()
