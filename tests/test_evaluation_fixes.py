@@ -184,3 +184,13 @@ def test_a_checkpoint_is_evaluated_on_the_layouts_it_was_trained_on():
         env = make_task_env('navigation', 1, 10, 'render', 'upstream', mode)
         assert env.unwrapped.layout_mode == mode
         env.close()
+
+
+def test_a_random_policys_visibility_is_computed_once_per_process_and_handed_out_as_a_copy():
+    from reff_policy.evaluate import _random_policy_shares
+    first = random_policy_visibility('fading', 0, 'render', 1, max_steps=30)
+    hits = _random_policy_shares.cache_info().hits
+    first.append(-1.0)  # the caller's list is its own
+    again = random_policy_visibility('fading', 0, 'render', 1, max_steps=30)
+    assert _random_policy_shares.cache_info().hits == hits + 1
+    assert again == first[:-1] and len(again) == 1

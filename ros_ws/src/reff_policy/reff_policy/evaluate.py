@@ -28,6 +28,7 @@ Writes ``evaluation.json``, ``evaluation.md`` and PNG figures to ``--output``.
 
 import argparse
 import csv
+import functools
 import json
 from pathlib import Path
 import sys
@@ -134,10 +135,19 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
     ``policy='network'``: the actor-critic of a new training run (width ``hidden``),
     initialised from that seed, samples its Gaussian (std 1) each step, as a first rollout
     does; ``'uniform'``: actions uniform in [-1, 1]^2 from ``default_rng`` of that seed. The
-    figures repeat exactly either way, and the caller's torch random state is left alone.
+    figures repeat exactly either way, and the caller's torch random state is left alone;
+    so a process computes each set once (a tuning grid reports the same task many times).
     """
     if policy not in RANDOM_POLICIES:
         raise ValueError(f'policy must be one of {RANDOM_POLICIES}, got {policy!r}')
+    return list(_random_policy_shares(task, level, fade_mode, episodes, max_steps, first_seed,
+                                      robot_model, policy, hidden, layout_mode))
+
+
+@functools.lru_cache(maxsize=64)
+def _random_policy_shares(task: str, level: int, fade_mode: str, episodes: int, max_steps: int,
+                          first_seed: int, robot_model: str, policy: str, hidden: int,
+                          layout_mode: str) -> tuple[float, ...]:
     env = make_task_env(task, level, max_steps, fade_mode, robot_model, layout_mode)
     size = env.observation_space.shape[0]
     # One thread: a matmul split over threads rounds differently, and the figures repeat.
@@ -168,7 +178,7 @@ def random_policy_visibility(task: str, level: int, fade_mode: str, episodes: in
         shares.append(seen / steps)
     env.close()
     torch.set_num_threads(threads)
-    return shares
+    return tuple(shares)
 
 
 def random_policy_key(checkpoint: Path) -> tuple[str, int, str, str, str]:
