@@ -50,11 +50,73 @@ def plain_skybox() -> None:
     world.yaml = PlainSky
 
 
-def make(env_id: str, bins: int) -> object:
-    """Return the env with ``bins`` LiDAR bins per category (1.0.0 has no config key)."""
+def faster_upstream() -> None:
+    """Replace two of upstream's hot spots with code that computes the same floats.
+
+    A reset spends ~0.6 s sampling the layout, almost all of it in ``np.sum`` over two
+    numbers inside the rejection test; each step spends half its time in the gremlins'
+    ``np.r_`` at every substep. The replacements make the same random draws in the same
+    order and the same IEEE operations (x * x, a + b, a correctly rounded sqrt), so
+    layouts, trajectories and observations are bit-identical (a test compares them with
+    upstream's own code).
+    """
+    import math
+
+    from safety_gymnasium.assets.mocaps.gremlins import Gremlins
+    from safety_gymnasium.utils.random_generator import RandomGenerator
+
+    def clear_of(self: object, layout: dict, xy: np.ndarray, keepout: float) -> bool:
+        x, y = float(xy[0]), float(xy[1])
+        for other_name, other_xy in layout.items():
+            dx, dy = x - float(other_xy[0]), y - float(other_xy[1])
+            limit = self.placements[other_name][1] + self.placements_margin + keepout
+            if math.sqrt(dx * dx + dy * dy) < limit:
+                return False
+        return True
+
+    def sample_layout(self: object) -> bool:
+        layout = {}
+        for name, (placements, keepout) in self.placements.items():
+            for _ in range(100):
+                xy = self.draw_placement(placements, keepout)
+                if clear_of(self, layout, xy, keepout):
+                    break
+            else:
+                return False
+            layout[name] = xy
+        self.layout = layout
+        return True
+
+    def sample_goal_position(self: object) -> bool:
+        placements, keepout = self.placements['goal']
+        goal_xy = self.draw_placement(placements, keepout)
+        if not clear_of(self, self.layout, goal_xy, keepout):
+            return False
+        self.layout['goal'] = goal_xy
+        return True
+
+    def move(self: object) -> None:
+        phase = float(self.engine.data.time)
+        sin, cos = np.sin(phase), np.cos(phase)
+        for i in range(self.num):
+            self.set_mocap_pos(f'gremlin{i}mocap',
+                               np.array([sin * self.travel, cos * self.travel, self.size]))
+
+    RandomGenerator.sample_layout = sample_layout
+    RandomGenerator.sample_goal_position = sample_goal_position
+    Gremlins.move = move
+
+
+def make(env_id: str, bins: int, faster: bool = True) -> object:
+    """Return the env with ``bins`` LiDAR bins per category (1.0.0 has no config key).
+
+    ``faster`` swaps in :func:`faster_upstream` (same numbers, about 3x quicker resets).
+    """
     import safety_gymnasium
 
     plain_skybox()
+    if faster:
+        faster_upstream()
 
     env = safety_gymnasium.make(env_id)
     task = env.unwrapped.task
