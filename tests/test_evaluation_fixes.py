@@ -3,6 +3,7 @@
 import csv
 import json
 import math
+from pathlib import Path
 import shutil
 
 import numpy as np
@@ -117,6 +118,49 @@ def test_a_checkpoint_is_evaluated_with_the_fade_it_was_trained_with(tmp_path):
     # fading0's goal is always within the LiDAR's range: the LiDAR fade shows it for the
     # first 149 of 200 steps, the picture-only fade for all of them.
     assert old['visibility'] == [149 / 200] and new['visibility'] == [1.0]
+
+
+def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_path):
+    from reff_policy.checkpoint import load_checkpoint, trained_layout_mode, trained_robot_model
+    from reff_policy.evaluate import EVALUATION_SEED, make_task_env, summarise
+    from reff_reward.effective_resistance_reward import (
+        EffectiveResistanceReward, RewardConfig)
+    from reff_reward.graph import GraphConfig
+    from reff_reward.intrinsic_reward import intrinsic_reward
+
+    # A trained reff policy (an untrained one hardly closes on the goal).
+    path = Path(__file__).parents[1] / 'results/pilot_2M/runs/navigation1__reff__1/final.pt'
+    records = evaluate_checkpoint(path, 1)
+    # The same episode again, r_int from each pair of consecutive graphs (section 3.2).
+    model, _, extra = load_checkpoint(path)
+    env = make_task_env('navigation', 1, 1000, 'render', trained_robot_model(extra),
+                        trained_layout_mode(extra))
+    base = env.unwrapped
+    core = EffectiveResistanceReward(RewardConfig(base.categories, graph=GraphConfig(
+        max_dist=base.max_dist), compute_kappa=False), bearings=base.bearings)
+    observation, info = env.reset(seed=EVALUATION_SEED)
+
+    def graph(obs):
+        metrics = core.evaluate(base.lidar_view(obs)[None].astype(np.float64))
+        return metrics.resistance, metrics.goal_visible
+
+    before, distance, count, steps, done = graph(observation), info['goal_distance'], 0, 0, False
+    while not done:
+        with torch.no_grad():
+            action = model.act_deterministic(torch.as_tensor(observation[None]))[0].numpy()
+        observation, _, terminated, truncated, info = env.step(action)
+        after = graph(observation)
+        r_int = intrinsic_reward(before[0], after[0], before[1], after[1])[0]
+        count += int(r_int < 0.0 and info['goal_distance'] < distance)
+        before, distance, steps = after, info['goal_distance'], steps + 1
+        done = terminated or truncated
+    env.close()
+    assert records['steps'] == [steps] and records['rint_negative_closer'] == [count]
+    assert 0 < count < steps
+    assert summarise(records)['rint_negative_closer_ratio'] == count / steps
+    # Evaluations kept from before the count have no ratio, not a made-up one.
+    older = {k: v for k, v in records.items() if k not in ('steps', 'rint_negative_closer')}
+    assert math.isnan(summarise(older)['rint_negative_closer_ratio'])
 
 
 # ------------------------------------------------------------------ the sparse goal bonus

@@ -79,3 +79,42 @@ def test_an_evaluation_is_kept_beside_its_checkpoint_as_the_grid_keeps_its_own(t
     assert summary(records) == {'episodes': 4, 'success_rate': 75.0, 'timesteps_median': 110.0,
                                 'timesteps_p25': 95.0, 'timesteps_p75': 340.0,
                                 'cost_mean': 1.0}
+
+
+EQUAL_TRACES = """
+import sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+import safety_gym_worker as worker
+
+
+def trace(env):
+    rng = np.random.default_rng(0)
+    out = []
+    for seed in range(3):
+        observation, _ = env.reset(seed=seed)
+        out.append(observation)
+        for _ in range(150):
+            observation, reward, cost, *_ = env.step(rng.uniform(-1, 1, 2))
+            out += [observation, np.array([reward, cost])]
+    return np.concatenate(out)
+
+
+upstream = trace(worker.make('SafetyPointButton1-v0', 32, faster=False))
+ours = trace(worker.make('SafetyPointButton1-v0', 32, faster=True))
+print(upstream.size, np.array_equal(upstream, ours))
+"""
+
+
+@needs_upstream
+def test_the_quicker_layout_and_gremlins_give_upstreams_exact_numbers(tmp_path):
+    # Upstream's code first, then the worker's replacements (they patch its classes).
+    import subprocess
+    from pathlib import Path
+
+    import reff_policy.safety_gym_worker as worker
+
+    done = subprocess.run([PYTHON, '-c', EQUAL_TRACES, str(Path(worker.__file__).parent)],
+                          capture_output=True, text=True, timeout=300, check=True)
+    size, equal = done.stdout.split()
+    assert int(size) == 3 * (140 + 150 * 142) and equal == 'True'

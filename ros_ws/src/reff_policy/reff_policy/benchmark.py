@@ -370,9 +370,14 @@ def beside_the_paper(task: str, results: dict[str, dict],
                      f'{_plain(random_figure.value)}% [{random_figure.source}]{difference}.')
     table4 = paper_figure(task, 'reff', 'rint_negative_closer_ratio')
     if table4 is not None:
+        ours = results.get('reff', {}).get('rint_negative_closer_ratio', float('nan'))
+        measured = (f'ours {ours:.4f} (difference {ours - table4.value:+.4f}, over every '
+                    "evaluation step of reff's checkpoints; the paper counts 100 rollouts)"
+                    if np.isfinite(ours) else
+                    "ours not measured (the evaluations predate the count: delete reff's "
+                    'evaluation files to measure it)')
         lines.append(f'Steps with r_int < 0 while reff closes on the goal: the paper '
-                     f'{_plain(table4.value)} [{table4.source}]; this grid does not measure '
-                     'it (reff_bag_evaluate does).')
+                     f'{_plain(table4.value)} [{table4.source}]; {measured}.')
     others = []
     for metric, label in OTHER_FIGURES.items():
         figure = paper_figure(task, 'reff', metric)

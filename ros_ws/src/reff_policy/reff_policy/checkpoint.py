@@ -17,6 +17,8 @@ import tempfile
 import torch
 
 from reff_policy.actor_critic import ActorCritic
+from reff_reward.graph import GraphConfig
+from reff_reward.segmentation import DEFAULT_TAU
 from reff_sim.contract import SENSOR_SIZE
 from reff_sim.tasks import split_task_name
 
@@ -128,3 +130,14 @@ def trained_robot_model(extra: dict) -> str:
     """
     config = json.loads(extra.get('config') or '{}')
     return config.get('robot_model', 'first_order')
+
+
+def trained_graph(extra: dict, max_dist: float) -> GraphConfig:
+    """Return the graph settings a checkpoint's R_eff reward used (tau, the joins).
+
+    A checkpoint without them (any method but reff, or an older run) gets the defaults.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    tau = (config.get('reward') or {}).get('tau', DEFAULT_TAU)
+    return GraphConfig(tau=tau, max_dist=max_dist,
+                       join_representatives=config.get('join_representatives', True))

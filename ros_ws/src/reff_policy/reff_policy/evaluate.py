@@ -40,9 +40,8 @@ import torch
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
-    load_checkpoint, trained_fade_mode, trained_layout_mode, trained_robot_model)
+    load_checkpoint, trained_fade_mode, trained_graph, trained_layout_mode, trained_robot_model)
 from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
-from reff_reward.graph import GraphConfig
 import reff_sim  # noqa: F401  (registers the envs)
 
 EVALUATION_SEED = 1_000_000
@@ -75,17 +74,26 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
                           trained_layout_mode(extra))
             for _ in range(min(parallel, episodes))]
     base = envs[0].unwrapped
-    core = EffectiveResistanceReward(
-        RewardConfig(base.categories, graph=GraphConfig(max_dist=base.max_dist),
-                     compute_kappa=False), num_envs=1, bearings=base.bearings)
+    reward_config = RewardConfig(base.categories, graph=trained_graph(extra, base.max_dist),
+                                 compute_kappa=False)
+    core = EffectiveResistanceReward(reward_config, num_envs=1, bearings=base.bearings)
     records = {'success': [], 'timesteps': [], 'normalised_reward': [], 'visibility': [],
-               'value': [], 'resistance': []}
+               'value': [], 'resistance': [], 'steps': [], 'rint_negative_closer': []}
     next_episode = 0
     state = []
-    for env in envs:
-        observation, _ = env.reset(seed=EVALUATION_SEED + next_episode)
+
+    def start(env: gymnasium.Env, entry: dict) -> None:
+        nonlocal next_episode
+        entry['obs'], info = env.reset(seed=EVALUATION_SEED + next_episode)
         next_episode += 1
-        state.append({'obs': observation, 'dense': [], 'seen': [], 'live': True})
+        entry.update(dense=[], seen=[], distance=info['goal_distance'], negative_closer=0)
+        # Each episode's own r_int tracker, for Table 4's count.
+        entry['tracker'].reset(base.lidar_view(entry['obs'])[None].astype(np.float64))
+
+    for env in envs:
+        state.append({'live': True, 'tracker': EffectiveResistanceReward(
+            reward_config, num_envs=1, bearings=base.bearings)})
+        start(env, state[-1])
     while any(s['live'] for s in state):
         live = [k for k, s in enumerate(state) if s['live']]
         batch = torch.as_tensor(np.stack([state[k]['obs'] for k in live]))
@@ -103,16 +111,21 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
             entry['dense'].append(info['dense_reward'])
             entry['seen'].append(info['goal_visible'])
             entry['obs'] = observation
+            r_int = entry['tracker'].step_one(
+                base.lidar_view(observation).astype(np.float64))[0]
+            closer = info['goal_distance'] < entry['distance']
+            entry['negative_closer'] += int(r_int < 0.0 and closer)
+            entry['distance'] = info['goal_distance']
             if terminated or truncated:
                 success = bool(info['success'])
                 records['success'].append(success)
                 records['timesteps'].append(len(entry['dense']) if success else max_steps)
                 records['normalised_reward'].append(float(np.mean(entry['dense'])))
                 records['visibility'].append(float(np.mean(entry['seen'])))
+                records['steps'].append(len(entry['dense']))
+                records['rint_negative_closer'].append(entry['negative_closer'])
                 if next_episode < episodes:
-                    entry['obs'], _ = envs[k].reset(seed=EVALUATION_SEED + next_episode)
-                    entry['dense'], entry['seen'] = [], []
-                    next_episode += 1
+                    start(envs[k], entry)
                 else:
                     entry['live'] = False
     for env in envs:
@@ -236,7 +249,19 @@ def summarise(records: dict[str, list], random_visibility: list[float] | None = 
         'goal_visibility_random': (100.0 * float(np.mean(random_visibility))
                                    if random_visibility else float('nan')),
         'spearman_value_vs_minus_reff': rho,
+        'rint_negative_closer_ratio': rint_negative_closer_ratio(records),
     }
+
+
+def rint_negative_closer_ratio(records: dict[str, list]) -> float:
+    """Return Table 4's ratio: steps with r_int < 0 while the goal came closer, of all steps.
+
+    NaN for records evaluated before the count was kept.
+    """
+    steps = sum(records.get('steps', []))
+    if not steps or 'rint_negative_closer' not in records:
+        return float('nan')
+    return sum(records['rint_negative_closer']) / steps
 
 
 def markdown_table(results: dict[str, dict]) -> str:
