@@ -5,7 +5,8 @@ import math
 import pytest
 
 from reff_policy.benchmark import (
-    beside_the_paper, paper_cell, paper_row, runtime_medians, runtime_ratios, runtime_table)
+    beside_the_paper, overview_table, paper_cell, paper_row, runtime_medians, runtime_ratios,
+    runtime_table)
 from reff_policy.paper_figures import (
     METHODS, METRICS, NOTES, notes_of, paper_figure, PaperFigure, PLOT_ONLY, PLOTTED,
     stated_figures, TABLE4, TABLE5, TASK_METRICS, TASKS)
@@ -262,3 +263,36 @@ def test_runtime_table_reads_the_same_from_its_medians(tmp_path):
     assert table == ('| method | s per iteration | in its module | / ppo |\n|---|---|---|---|\n'
                      '| ppo | 2.0 | 0.10 | 1.00x |\n| reff | 2.5 | 0.10 | 1.25x |\n')
     assert runtime_table('navigation1', ['ppo', 'reff'], seeds, tmp_path, medians) == table
+
+
+def test_table_4s_ratio_stands_beside_the_papers_when_measured():
+    measured = beside_the_paper('fading1', {'reff': summary(rint_negative_closer_ratio=0.4)},
+                                {})
+    assert ('the paper 0.2736 [Table 4: 1928 of 7047 steps]; ours 0.4000 (difference '
+            '+0.1264,') in measured
+    older = beside_the_paper('fading1', {'reff': summary()}, {})
+    assert 'ours not measured (the evaluations predate the count' in older
+
+
+def test_the_overview_has_a_row_per_task_and_method_with_the_papers_figures():
+    table = overview_table({'navigation2': {'ppo': summary(), 'reff': summary()},
+                            'building0': {'reff': summary(success_rate=90.0)}})
+    lines = table.splitlines()
+    assert len(lines) == 2 + 3
+    assert lines[2].startswith('| navigation2 | ppo | 99.5 | - | 91 (71; 116) | - |')
+    assert lines[3].startswith('| navigation2 | reff | 99.5 | 55.5 | 91 (71; 116) |')
+    assert lines[4].startswith('| building0 | reff | 90.0 | ')
+
+
+def test_figures_2_to_4_have_a_panel_per_family_in_the_papers_order(tmp_path):
+    import matplotlib.image
+
+    from reff_policy.evaluate import family_figures
+
+    summaries = {f'{family}{level}': {'ppo': summary(), 'reff': summary()}
+                 for family in ('fading', 'navigation') for level in (0, 2)}
+    paths = family_figures(summaries, tmp_path)
+    assert [p.name for p in paths] == ['figure2_success.png', 'figure3_normalised_reward.png',
+                                       'figure4_timesteps.png']
+    # Two panels of 4 x 3.2 inches at 120 dpi.
+    assert matplotlib.image.imread(paths[0]).shape[:2] == (384, 960)

@@ -27,7 +27,7 @@ import numpy as np
 
 from reff_policy.config import METHODS
 from reff_policy.evaluate import (
-    evaluate_checkpoint, figures, loss_plateau, markdown_table, random_policy_key,
+    evaluate_checkpoint, family_figures, figures, loss_plateau, markdown_table, random_policy_key,
     random_policy_visibility, summarise)
 from reff_policy.paper_figures import notes_of, paper_figure, PaperFigure, PLOT_ONLY
 from reff_sim.tasks import split_task_name
@@ -391,6 +391,24 @@ def beside_the_paper(task: str, results: dict[str, dict],
     return '\n'.join(lines) + '\n'
 
 
+def overview_table(summary: dict[str, dict[str, dict]]) -> str:
+    """Return one row per task and method: success, median steps and reward, each paper's."""
+    lines = ['| task | method | success % | paper | median timesteps (p25; p75) | paper | '
+             'median normalised reward (p25; p75) | paper |', '|' + '---|' * 8]
+    for task, results in summary.items():
+        for method, r in results.items():
+            paper = [paper_figure(task, method, metric) for metric in (
+                'success_rate', 'timesteps_median', 'normalised_reward_median')]
+            given = [_plain(f.value) if f is not None and f.given else '-' for f in paper]
+            lines.append(
+                f'| {task} | {method} | {r["success_rate"]:.1f} | {given[0]} | '
+                f'{r["timesteps_median"]:.0f} ({r["timesteps_p25"]:.0f}; '
+                f'{r["timesteps_p75"]:.0f}) | {given[1]} | {r["normalised_reward_median"]:.5f} '
+                f'({r["normalised_reward_p25"]:.5f}; {r["normalised_reward_p75"]:.5f}) | '
+                f'{given[2]} |')
+    return '\n'.join(lines) + '\n'
+
+
 def main(argv: list[str] | None = None) -> int:
     """Train, evaluate and report the grid."""
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
@@ -488,6 +506,10 @@ def main(argv: list[str] | None = None) -> int:
         if results:
             report.append(beside_the_paper(task, results, runtime_ratios(medians)))
         summary[task] = results
+    if len(summary) > 1:
+        report[2:2] = [overview_table(summary), '']
+        report += ['## Figures 2-4 (all tasks)\n'] + [
+            f'![{path.stem}]({path.name})\n' for path in family_figures(summary, args.output)]
     (args.output / 'results.json').write_text(json.dumps(summary, indent=2))
     (args.output / 'report.md').write_text('\n'.join(report))
     print((args.output / 'report.md').read_text())

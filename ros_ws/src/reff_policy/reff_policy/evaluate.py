@@ -355,3 +355,63 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
+
+
+FAMILY_FIGURES = (
+    ('figure2_success', 'success_rate', None, None, 'success %'),
+    ('figure3_normalised_reward', 'normalised_reward_median', 'normalised_reward_p25',
+     'normalised_reward_p75', 'median normalised reward'),
+    ('figure4_timesteps', 'timesteps_median', 'timesteps_p25', 'timesteps_p75',
+     'median timesteps (failures = 1000)'))
+"""Figures 2-4 of section 5: (file stem, figure, lower tick, upper tick, axis label)."""
+PAPER_ORDER = ('navigation', 'building', 'fading')
+"""The families left to right, as the paper's figures have them."""
+
+
+def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Path]:
+    """Write Figures 2-4 as the paper draws them; return their paths.
+
+    ``summary`` maps task names ('navigation1') to each method's figures. One panel per
+    task family (Navigation, Building, Fading) with the levels along it, a bar per method,
+    and the 25th / 75th percentiles as ticks where the paper has them.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from reff_sim.tasks import split_task_name
+
+    cells: dict[str, dict[int, dict[str, dict]]] = {}
+    for task, results in summary.items():
+        family, level = split_task_name(task)
+        cells.setdefault(family, {})[level] = results
+    methods = list(dict.fromkeys(m for results in summary.values() for m in results))
+    width = 0.8 / max(1, len(methods))
+    colours = plt.get_cmap('tab10')
+    paths = []
+    for stem, key, low, high, label in FAMILY_FIGURES:
+        figure, axes = plt.subplots(1, len(cells), figsize=(4 * len(cells), 3.2), squeeze=False)
+        for axis, family in zip(axes[0], sorted(cells, key=PAPER_ORDER.index)):
+            levels = cells[family]
+            for index, method in enumerate(methods):
+                xs, heights, lows, highs = [], [], [], []
+                for level in sorted(levels):
+                    figures_of = levels[level].get(method)
+                    if figures_of is None:
+                        continue
+                    xs.append(level + (index - (len(methods) - 1) / 2) * width)
+                    heights.append(figures_of[key])
+                    lows.append(figures_of[key] - figures_of[low] if low else 0.0)
+                    highs.append(figures_of[high] - figures_of[key] if high else 0.0)
+                error = [lows, highs] if low else None
+                axis.bar(xs, heights, width, yerr=error, capsize=2, label=method,
+                         color=colours(index % 10))
+            axis.set_title(family.capitalize())
+            axis.set_xticks(sorted(levels), [f'level {v}' for v in sorted(levels)])
+            axis.set_ylabel(label)
+        axes[0][-1].legend(fontsize='small')
+        figure.tight_layout()
+        paths.append(folder / f'{stem}.png')
+        figure.savefig(paths[-1], dpi=120)
+        plt.close(figure)
+    return paths
