@@ -296,3 +296,29 @@ def test_figures_2_to_4_have_a_panel_per_family_in_the_papers_order(tmp_path):
                                        'figure4_timesteps.png']
     # Two panels of 4 x 3.2 inches at 120 dpi.
     assert matplotlib.image.imread(paths[0]).shape[:2] == (384, 960)
+
+
+def test_a_tuning_outcome_gives_each_finished_methods_value(tmp_path):
+    import json
+
+    from reff_policy.benchmark import main, tuned_method_args
+
+    best = tmp_path / 'best.json'
+    best.write_text(json.dumps({
+        'method_args': ['ppo_ent=--entropy-coefficient 0.01', 'reff=--alpha 2.5'],
+        'incomplete': ['srl_std__srl_eta0_0.001', 'aim__aim_weight_1']}))
+    assert tuned_method_args(best, ['ppo', 'reff']) == ['reff=--alpha 2.5']
+    with pytest.raises(ValueError, match='the tuning of aim, srl_std has points'):
+        tuned_method_args(best, ['reff', 'srl_std', 'aim'])
+    (tmp_path / 'other.json').write_text('{"task": "navigation1"}')
+    with pytest.raises(ValueError, match='not a reff_tune best.json'):
+        tuned_method_args(tmp_path / 'other.json', ['reff'])
+    # The grid refuses before training anything, and its report says what each method got.
+    with pytest.raises(SystemExit):
+        main(['--tuned', str(best), '--methods', 'aim', '--no-train',
+              '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'out')])
+    assert main(['--tuned', str(best), '--methods', 'reff', '--tasks', 'fading0', '--no-train',
+                 '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'out')]) == 0
+    report = (tmp_path / 'out' / 'report.md').read_text()
+    assert f'Options: reff --alpha 2.5 (values from {best}).' in report
+    assert 'No run of this task has finished.' in report

@@ -56,6 +56,24 @@ def train_arguments(task: str, method: str, seed: int, args: argparse.Namespace)
             ] + args.train_args.split() + method_options(args).get(method, [])
 
 
+def tuned_method_args(best: Path, methods: list[str]) -> list[str]:
+    """Return the ``METHOD='OPTIONS'`` items of a reff_tune ``best.json`` for ``methods``.
+
+    :raises ValueError: if the file is not a tuning outcome, or one of ``methods`` has
+        grid points not trained yet (its best is not known).
+    """
+    try:
+        outcome = json.loads(best.read_text())
+        items, incomplete = list(outcome['method_args']), list(outcome['incomplete'])
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ValueError(f'--tuned {best}: not a reff_tune best.json ({error})') from error
+    unfinished = sorted({point.split('__')[0] for point in incomplete} & set(methods))
+    if unfinished:
+        raise ValueError(f'--tuned {best}: the tuning of {", ".join(unfinished)} has points '
+                         'not trained yet (reff_tune lists them in "incomplete")')
+    return [item for item in items if item.partition('=')[0] in methods]
+
+
 def method_options(args: argparse.Namespace) -> dict[str, list[str]]:
     """Return ``--method-args``' options by method (``METHOD='OPTIONS'`` items)."""
     options = {}
@@ -65,6 +83,15 @@ def method_options(args: argparse.Namespace) -> dict[str, list[str]]:
             raise ValueError(f"--method-args takes METHOD='OPTIONS' items, got {item!r}")
         options.setdefault(method, []).extend(text.split())
     return options
+
+
+def options_line(args: argparse.Namespace) -> str:
+    """Return the report's sentence on the options given to every run and to some methods."""
+    parts = [f'every run {args.train_args.strip()}'] if args.train_args.strip() else []
+    parts += [f'{method} {" ".join(options)}'
+              for method, options in method_options(args).items() if method in args.methods]
+    source = f' (values from {args.tuned})' if args.tuned is not None else ''
+    return f' Options: {"; ".join(parts)}{source}.' if parts else ''
 
 
 def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> None:
@@ -423,6 +450,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--method-args', nargs='+', default=[], metavar="METHOD='OPTIONS'",
                         help='reff_train options for one method only, after --train-args, e.g. '
                              "reff='--alpha 2.5' (reff_tune's best.json prints them)")
+    parser.add_argument('--tuned', type=Path, default=None, metavar='BEST_JSON',
+                        help="a reff_tune best.json: each grid method's chosen value, before "
+                             '--method-args (a method whose tuning is unfinished is refused)')
     parser.add_argument('--runs', type=Path, default=Path('runs'))
     parser.add_argument('--output', type=Path, default=Path('results'))
     parser.add_argument('--backend', choices=('local', 'ray'), default='local',
@@ -442,6 +472,8 @@ def main(argv: list[str] | None = None) -> int:
                              'are missing')
     args = parser.parse_args(argv)
     try:
+        if args.tuned is not None:
+            args.method_args = tuned_method_args(args.tuned, args.methods) + args.method_args
         unknown = set(method_options(args)) - set(METHODS)
     except ValueError as error:
         parser.error(str(error))
@@ -457,7 +489,7 @@ def main(argv: list[str] | None = None) -> int:
     report = [f'# Benchmark: {", ".join(args.tasks)}; methods {", ".join(args.methods)}; '
               f'seeds {", ".join(map(str, args.seeds))}; {args.total_steps:,} steps per run\n',
               f'Evaluation: {args.episodes} new episodes per run, deterministic mean actions '
-              f'(section 5).\n']
+              f'(section 5).' + options_line(args) + '\n']
     if missing:
         report.append('Not trained yet, so left out: ' + ', '.join(
             f'{t} {m} seed {s}' for t, m, s in missing) + '.\n')
@@ -493,6 +525,9 @@ def main(argv: list[str] | None = None) -> int:
                                    checkpoints=len(seeds_of[method]), loss_plateau=plateaus,
                                    per_seed=per_seed)
             print(f'{task} {method}: {results[method]}', flush=True)
+        if not results:
+            report.append(f'## {task}\n\nNo run of this task has finished.\n')
+            continue
         folder = args.output / task
         folder.mkdir(exist_ok=True)
         curves = learning_curves(task, methods, seeds_of, args.runs, args.output)
@@ -503,8 +538,7 @@ def main(argv: list[str] | None = None) -> int:
                    f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')
-        if results:
-            report.append(beside_the_paper(task, results, runtime_ratios(medians)))
+        report.append(beside_the_paper(task, results, runtime_ratios(medians)))
         summary[task] = results
     if len(summary) > 1:
         report[2:2] = [overview_table(summary), '']
