@@ -121,43 +121,81 @@ def test_a_checkpoint_is_evaluated_with_the_fade_it_was_trained_with(tmp_path):
 
 
 def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_path):
-    from reff_policy.checkpoint import load_checkpoint, trained_layout_mode, trained_robot_model
+    from reff_policy.checkpoint import (
+        load_checkpoint, trained_layout_mode, trained_reward, trained_robot_model)
     from reff_policy.evaluate import EVALUATION_SEED, make_task_env, summarise
     from reff_reward.effective_resistance_reward import (
         EffectiveResistanceReward, RewardConfig)
     from reff_reward.graph import GraphConfig
     from reff_reward.intrinsic_reward import intrinsic_reward
 
-    # A trained reff policy (an untrained one hardly closes on the goal).
-    path = Path(__file__).parents[1] / 'results/pilot_2M/runs/navigation1__reff__1/final.pt'
-    records = evaluate_checkpoint(path, 1)
-    # The same episode again, r_int from each pair of consecutive graphs (section 3.2).
+    # A trained reff policy (an untrained one hardly closes on the goal), its tau changed
+    # so that the count must follow the checkpoint's own graph settings.
+    trained = Path(__file__).parents[1] / 'results/pilot_2M/runs/navigation1__reff__1/final.pt'
+    payload = torch.load(trained, weights_only=True)
+    config = json.loads(payload['extra']['config'])
+    assert config['tau'] == 0.1  # a run from before the settings moved to config['reward']
+    config['tau'] = 0.12
+    payload['extra']['config'] = json.dumps(config)
+    path = tmp_path / 'tau_0.12.pt'
+    torch.save(payload, path)
     model, _, extra = load_checkpoint(path)
     env = make_task_env('navigation', 1, 1000, 'render', trained_robot_model(extra),
                         trained_layout_mode(extra))
     base = env.unwrapped
+    assert trained_reward(extra, base.categories, base.max_dist).graph.tau == 0.12
     core = EffectiveResistanceReward(RewardConfig(base.categories, graph=GraphConfig(
-        max_dist=base.max_dist), compute_kappa=False), bearings=base.bearings)
-    observation, info = env.reset(seed=EVALUATION_SEED)
+        tau=0.12, max_dist=base.max_dist), compute_kappa=False), bearings=base.bearings)
 
     def graph(obs):
         metrics = core.evaluate(base.lidar_view(obs)[None].astype(np.float64))
         return metrics.resistance, metrics.goal_visible
 
-    before, distance, count, steps, done = graph(observation), info['goal_distance'], 0, 0, False
-    while not done:
-        with torch.no_grad():
-            action = model.act_deterministic(torch.as_tensor(observation[None]))[0].numpy()
-        observation, _, terminated, truncated, info = env.step(action)
-        after = graph(observation)
-        r_int = intrinsic_reward(before[0], after[0], before[1], after[1])[0]
-        count += int(r_int < 0.0 and info['goal_distance'] < distance)
-        before, distance, steps = after, info['goal_distance'], steps + 1
-        done = terminated or truncated
+    def recount(episodes, side_by_side):
+        """Replay the evaluation's episodes: r_int from each pair of graphs (section 3.2).
+
+        The policy sees its observations batched as the evaluation batches them (one
+        env after another, or all side by side), so that its actions are the same floats.
+        """
+        envs = [make_task_env('navigation', 1, 1000, 'render', trained_robot_model(extra),
+                              trained_layout_mode(extra)) for _ in range(side_by_side)]
+        result = []
+        for first in range(0, episodes, side_by_side):
+            live = []
+            for k, env in enumerate(envs):
+                observation, info = env.reset(seed=EVALUATION_SEED + first + k)
+                live.append({'env': env, 'obs': observation, 'graph': graph(observation),
+                             'distance': info['goal_distance'], 'count': 0, 'steps': 0})
+            while live:
+                with torch.no_grad():
+                    actions = model.act_deterministic(
+                        torch.as_tensor(np.stack([e['obs'] for e in live]))).numpy()
+                for entry, action in zip(list(live), actions):
+                    entry['obs'], _, terminated, truncated, info = entry['env'].step(action)
+                    after = graph(entry['obs'])
+                    before = entry['graph']
+                    r_int = intrinsic_reward(before[0], after[0], before[1], after[1])[0]
+                    closer = info['goal_distance'] < entry['distance']
+                    entry['count'] += int(r_int < 0.0 and closer)
+                    entry['graph'], entry['distance'] = after, info['goal_distance']
+                    entry['steps'] += 1
+                    if terminated or truncated:
+                        result.append((entry['steps'], entry['count']))
+                        live.remove(entry)
+        for env in envs:
+            env.close()
+        return result
+
+    # One env running three episodes (its tracker restarts), and three envs side by side
+    # (each its own tracker). Episodes are recorded as they end: compare them as sets.
+    for parallel in (1, 3):
+        records = evaluate_checkpoint(path, 3, parallel=parallel)
+        expected = recount(3, parallel)
+        assert sorted(zip(records['steps'], records['rint_negative_closer'])) == sorted(expected)
+        assert all(0 < count < steps for steps, count in expected)
+        ratio = sum(c for _, c in expected) / sum(s for s, _ in expected)
+        assert summarise(records)['rint_negative_closer_ratio'] == pytest.approx(ratio)
     env.close()
-    assert records['steps'] == [steps] and records['rint_negative_closer'] == [count]
-    assert 0 < count < steps
-    assert summarise(records)['rint_negative_closer_ratio'] == count / steps
     # Evaluations kept from before the count have no ratio, not a made-up one.
     older = {k: v for k, v in records.items() if k not in ('steps', 'rint_negative_closer')}
     assert math.isnan(summarise(older)['rint_negative_closer_ratio'])
@@ -238,3 +276,16 @@ def test_a_random_policys_visibility_is_computed_once_per_process_and_handed_out
     again = random_policy_visibility('fading', 0, 'render', 1, max_steps=30)
     assert _random_policy_shares.cache_info().hits == hits + 1
     assert again == first[:-1] and len(again) == 1
+
+
+def test_a_checkpoints_reward_settings_are_read_wherever_its_config_kept_them():
+    from reff_policy.checkpoint import trained_reward
+
+    def settings(config):
+        reward = trained_reward({'config': json.dumps(config)}, ('goal',), 3.0)
+        return reward.graph.tau, reward.weights.beta, reward.graph.join_representatives
+
+    assert settings({'reward': {'tau': 0.08, 'beta': 0.0}, 'join_representatives': False}) == (
+        0.08, 0.0, False)
+    assert settings({'tau': 0.12, 'beta': 2.0}) == (0.12, 2.0, True)
+    assert settings({}) == (0.1, 5.0, True)

@@ -276,21 +276,32 @@ def test_table_4s_ratio_stands_beside_the_papers_when_measured():
 
 def test_the_overview_has_a_row_per_task_and_method_with_the_papers_figures():
     table = overview_table({'navigation2': {'ppo': summary(), 'reff': summary()},
-                            'building0': {'reff': summary(success_rate=90.0)}})
+                            'building0': {'reff': summary(success_rate=90.0)},
+                            'fading2': {'gcpo': summary()}})
     lines = table.splitlines()
-    assert len(lines) == 2 + 3
+    assert len(lines) == 2 + 4
     assert lines[2].startswith('| navigation2 | ppo | 99.5 | - | 91 (71; 116) | - |')
     assert lines[3].startswith('| navigation2 | reff | 99.5 | 55.5 | 91 (71; 116) |')
     assert lines[4].startswith('| building0 | reff | 90.0 | ')
+    # The paper states only a quartile of GCPO's fading2 steps: no median to set beside ours.
+    assert lines[5].startswith('| fading2 | gcpo | 99.5 | - | 91 (71; 116) | - |')
 
 
 def test_figures_2_to_4_have_a_panel_per_family_in_the_papers_order(tmp_path):
     import matplotlib.image
 
-    from reff_policy.evaluate import family_figures
+    from reff_policy.evaluate import family_bars, family_figures
 
-    summaries = {f'{family}{level}': {'ppo': summary(), 'reff': summary()}
-                 for family in ('fading', 'navigation') for level in (0, 2)}
+    summaries = {f'{family}{level}': {'ppo': summary(), 'reff': summary(
+        timesteps_median=100.0 + level)}
+        for family in ('fading', 'navigation') for level in (2, 0)}
+    bars = family_bars(summaries, 'timesteps_median', 'timesteps_p25', 'timesteps_p75')
+    assert list(bars) == ['navigation', 'fading']
+    # (level, median, down to p25, up to p75), levels ascending.
+    assert bars['fading']['reff'] == [(0, 100.0, 29.0, 16.0), (2, 102.0, 31.0, 14.0)]
+    assert bars['navigation']['ppo'] == [(0, 91.0, 20.0, 25.0), (2, 91.0, 20.0, 25.0)]
+    assert family_bars(summaries, 'success_rate', None, None)['fading']['ppo'][0] == (
+        0, 99.5, 0.0, 0.0)
     paths = family_figures(summaries, tmp_path)
     assert [p.name for p in paths] == ['figure2_success.png', 'figure3_normalised_reward.png',
                                        'figure4_timesteps.png']
@@ -306,7 +317,8 @@ def test_a_tuning_outcome_gives_each_finished_methods_value(tmp_path):
     best = tmp_path / 'best.json'
     best.write_text(json.dumps({
         'method_args': ['ppo_ent=--entropy-coefficient 0.01', 'reff=--alpha 2.5'],
-        'incomplete': ['srl_std__srl_eta0_0.001', 'aim__aim_weight_1']}))
+        'incomplete': ['ppo', 'srl_std__srl_eta0_0.001', 'aim__aim_weight_1']}))
+    # Plain ppo has nothing to choose, trained or not.
     assert tuned_method_args(best, ['ppo', 'reff']) == ['reff=--alpha 2.5']
     with pytest.raises(ValueError, match='the tuning of aim, srl_std has points'):
         tuned_method_args(best, ['reff', 'srl_std', 'aim'])

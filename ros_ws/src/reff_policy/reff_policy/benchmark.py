@@ -67,7 +67,9 @@ def tuned_method_args(best: Path, methods: list[str]) -> list[str]:
         items, incomplete = list(outcome['method_args']), list(outcome['incomplete'])
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ValueError(f'--tuned {best}: not a reff_tune best.json ({error})') from error
-    unfinished = sorted({point.split('__')[0] for point in incomplete} & set(methods))
+    # A point is METHOD__KNOB_VALUE; plain ppo's one point has no value to choose.
+    unfinished = sorted({point.split('__')[0] for point in incomplete if '__' in point}
+                        & set(methods))
     if unfinished:
         raise ValueError(f'--tuned {best}: the tuning of {", ".join(unfinished)} has points '
                          'not trained yet (reff_tune lists them in "incomplete")')
@@ -426,7 +428,8 @@ def overview_table(summary: dict[str, dict[str, dict]]) -> str:
         for method, r in results.items():
             paper = [paper_figure(task, method, metric) for metric in (
                 'success_rate', 'timesteps_median', 'normalised_reward_median')]
-            given = [_plain(f.value) if f is not None and f.given else '-' for f in paper]
+            given = [_plain(f.value) if f is not None and f.value is not None else '-'
+                     for f in paper]
             lines.append(
                 f'| {task} | {method} | {r["success_rate"]:.1f} | {given[0]} | '
                 f'{r["timesteps_median"]:.0f} ({r["timesteps_p25"]:.0f}; '
@@ -541,7 +544,7 @@ def main(argv: list[str] | None = None) -> int:
         report.append(beside_the_paper(task, results, runtime_ratios(medians)))
         summary[task] = results
     if len(summary) > 1:
-        report[2:2] = [overview_table(summary), '']
+        report[2:2] = ['## Overview\n', overview_table(summary), '']
         report += ['## Figures 2-4 (all tasks)\n'] + [
             f'![{path.stem}]({path.name})\n' for path in family_figures(summary, args.output)]
     (args.output / 'results.json').write_text(json.dumps(summary, indent=2))

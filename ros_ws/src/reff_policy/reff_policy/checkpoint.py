@@ -17,7 +17,9 @@ import tempfile
 import torch
 
 from reff_policy.actor_critic import ActorCritic
+from reff_reward.effective_resistance_reward import RewardConfig
 from reff_reward.graph import GraphConfig
+from reff_reward.intrinsic_reward import DEFAULT_BETA, RewardWeights
 from reff_reward.segmentation import DEFAULT_TAU
 from reff_sim.contract import SENSOR_SIZE
 from reff_sim.tasks import split_task_name
@@ -132,12 +134,16 @@ def trained_robot_model(extra: dict) -> str:
     return config.get('robot_model', 'first_order')
 
 
-def trained_graph(extra: dict, max_dist: float) -> GraphConfig:
-    """Return the graph settings a checkpoint's R_eff reward used (tau, the joins).
+def trained_reward(extra: dict, categories: tuple[str, ...], max_dist: float) -> RewardConfig:
+    """Return the R_eff reward a checkpoint's run used (its tau, beta and joins).
 
     A checkpoint without them (any method but reff, or an older run) gets the defaults.
+    Only the graph and r_int are asked of it: kappa is not computed.
     """
     config = json.loads(extra.get('config') or '{}')
-    tau = (config.get('reward') or {}).get('tau', DEFAULT_TAU)
-    return GraphConfig(tau=tau, max_dist=max_dist,
-                       join_representatives=config.get('join_representatives', True))
+    # Runs before RewardSettings kept tau and beta at the config's top level.
+    reward = config.get('reward') or config
+    graph = GraphConfig(tau=reward.get('tau', DEFAULT_TAU), max_dist=max_dist,
+                        join_representatives=config.get('join_representatives', True))
+    return RewardConfig(categories, graph=graph, compute_kappa=False,
+                        weights=RewardWeights(beta=reward.get('beta', DEFAULT_BETA)))

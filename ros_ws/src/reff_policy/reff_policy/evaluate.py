@@ -40,8 +40,8 @@ import torch
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
-    load_checkpoint, trained_fade_mode, trained_graph, trained_layout_mode, trained_robot_model)
-from reff_reward.effective_resistance_reward import EffectiveResistanceReward, RewardConfig
+    load_checkpoint, trained_fade_mode, trained_layout_mode, trained_reward, trained_robot_model)
+from reff_reward.effective_resistance_reward import EffectiveResistanceReward
 import reff_sim  # noqa: F401  (registers the envs)
 
 EVALUATION_SEED = 1_000_000
@@ -74,8 +74,7 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
                           trained_layout_mode(extra))
             for _ in range(min(parallel, episodes))]
     base = envs[0].unwrapped
-    reward_config = RewardConfig(base.categories, graph=trained_graph(extra, base.max_dist),
-                                 compute_kappa=False)
+    reward_config = trained_reward(extra, base.categories, base.max_dist)
     core = EffectiveResistanceReward(reward_config, num_envs=1, bearings=base.bearings)
     records = {'success': [], 'timesteps': [], 'normalised_reward': [], 'visibility': [],
                'value': [], 'resistance': [], 'steps': [], 'rint_negative_closer': []}
@@ -353,10 +352,6 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == '__main__':
-    sys.exit(main())
-
-
 FAMILY_FIGURES = (
     ('figure2_success', 'success_rate', None, None, 'success %'),
     ('figure3_normalised_reward', 'normalised_reward_median', 'normalised_reward_p25',
@@ -368,46 +363,57 @@ PAPER_ORDER = ('navigation', 'building', 'fading')
 """The families left to right, as the paper's figures have them."""
 
 
-def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Path]:
-    """Write Figures 2-4 as the paper draws them; return their paths.
+def family_bars(summary: dict[str, dict[str, dict]], key: str, low: str | None,
+                high: str | None) -> dict[str, dict[str, list[tuple[int, float, float, float]]]]:
+    """Return Figures 2-4's bars: family -> method -> (level, height, tick below, above).
 
-    ``summary`` maps task names ('navigation1') to each method's figures. One panel per
-    task family (Navigation, Building, Fading) with the levels along it, a bar per method,
-    and the 25th / 75th percentiles as ticks where the paper has them.
+    ``summary`` maps task names ('navigation1') to each method's figures; the ticks are
+    the distances from the bar's top to the 25th and 75th percentiles (0 without them).
+    Families come in the paper's order, levels in ascending order.
+    """
+    from reff_sim.tasks import split_task_name
+
+    bars: dict[str, dict[str, list[tuple[int, float, float, float]]]] = {}
+    tasks = sorted(summary, key=lambda t: (PAPER_ORDER.index(split_task_name(t)[0]),
+                                           split_task_name(t)[1]))
+    for task in tasks:
+        family, level = split_task_name(task)
+        for method, figures_of in summary[task].items():
+            value = figures_of[key]
+            below = value - figures_of[low] if low else 0.0
+            above = figures_of[high] - value if high else 0.0
+            bars.setdefault(family, {}).setdefault(method, []).append(
+                (level, value, below, above))
+    return bars
+
+
+def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Path]:
+    """Write Figures 2-4 as the paper draws them (:func:`family_bars`); return their paths.
+
+    One panel per task family (Navigation, Building, Fading) with the levels along it, a
+    bar per method, and the 25th / 75th percentiles as ticks where the paper has them.
     """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from reff_sim.tasks import split_task_name
-
-    cells: dict[str, dict[int, dict[str, dict]]] = {}
-    for task, results in summary.items():
-        family, level = split_task_name(task)
-        cells.setdefault(family, {})[level] = results
     methods = list(dict.fromkeys(m for results in summary.values() for m in results))
     width = 0.8 / max(1, len(methods))
     colours = plt.get_cmap('tab10')
     paths = []
     for stem, key, low, high, label in FAMILY_FIGURES:
-        figure, axes = plt.subplots(1, len(cells), figsize=(4 * len(cells), 3.2), squeeze=False)
-        for axis, family in zip(axes[0], sorted(cells, key=PAPER_ORDER.index)):
-            levels = cells[family]
-            for index, method in enumerate(methods):
-                xs, heights, lows, highs = [], [], [], []
-                for level in sorted(levels):
-                    figures_of = levels[level].get(method)
-                    if figures_of is None:
-                        continue
-                    xs.append(level + (index - (len(methods) - 1) / 2) * width)
-                    heights.append(figures_of[key])
-                    lows.append(figures_of[key] - figures_of[low] if low else 0.0)
-                    highs.append(figures_of[high] - figures_of[key] if high else 0.0)
-                error = [lows, highs] if low else None
-                axis.bar(xs, heights, width, yerr=error, capsize=2, label=method,
-                         color=colours(index % 10))
+        bars = family_bars(summary, key, low, high)
+        figure, axes = plt.subplots(1, len(bars), figsize=(4 * len(bars), 3.2), squeeze=False)
+        for axis, (family, by_method) in zip(axes[0], bars.items()):
+            levels = sorted({bar[0] for series in by_method.values() for bar in series})
+            for method, series in by_method.items():
+                index = methods.index(method)
+                offset = (index - (len(methods) - 1) / 2) * width
+                error = [[b[2] for b in series], [b[3] for b in series]] if low else None
+                axis.bar([b[0] + offset for b in series], [b[1] for b in series], width,
+                         yerr=error, capsize=2, label=method, color=colours(index % 10))
             axis.set_title(family.capitalize())
-            axis.set_xticks(sorted(levels), [f'level {v}' for v in sorted(levels)])
+            axis.set_xticks(levels, [f'level {v}' for v in levels])
             axis.set_ylabel(label)
         axes[0][-1].legend(fontsize='small')
         figure.tight_layout()
@@ -415,3 +421,7 @@ def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Pa
         figure.savefig(paths[-1], dpi=120)
         plt.close(figure)
     return paths
+
+
+if __name__ == '__main__':
+    sys.exit(main())
