@@ -17,7 +17,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
+.PHONY: nine-tasks venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
 
 venv: $(STAMP)
 
@@ -55,6 +55,17 @@ sample-bag: $(RUNTIME_STAMP)
 	rm -rf bags/sample_navigation1
 	$(VENV)/bin/reff_demo --episodes 2 --seed 1 --bag bags/sample_navigation1 \
 	  --output reports/sample_navigation1
+
+# The paper's nine tasks (docs/training.md): ppo, ppo_ent and reff on all nine, then the six
+# other baselines on the level-2 tasks; each method at its tuned value. Resumable: finished runs
+# (committed ones included) are skipped. Level 2 first, where the paper's margins are largest.
+NINE_TASKS = navigation2 building2 fading2 navigation0 building0 fading0 navigation1 building1 fading1
+NINE_ARGS = --seeds 1 2 3 --tuned results/tuning_1M/best.json --runs results/nine_2M/runs
+nine-tasks: $(STAMP)
+	$(VENV)/bin/reff_benchmark --tasks $(NINE_TASKS) --methods ppo ppo_ent reff $(NINE_ARGS) \
+	  --output results/nine_2M
+	$(VENV)/bin/reff_benchmark --tasks navigation2 building2 fading2 --methods ppo ppo_ent reff \
+	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --output results/nine_2M/level2
 
 bench: $(STAMP)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
