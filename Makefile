@@ -17,7 +17,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: nine-tasks venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
+.PHONY: nine-tasks baselines-tuned venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
 
 venv: $(STAMP)
 
@@ -66,6 +66,12 @@ nine-tasks: $(STAMP)
 	  --output results/nine_2M
 	$(VENV)/bin/reff_benchmark --tasks navigation2 building2 fading2 --methods ppo ppo_ent reff \
 	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --output results/nine_2M/level2
+
+# The six baselines on navigation1 at their tuned values, beside ppo, ppo_ent and reff (the
+# nine-task grid's own navigation1 runs).
+baselines-tuned: $(STAMP)
+	$(VENV)/bin/reff_benchmark --tasks navigation1 --methods ppo ppo_ent reff srl_std srl_diff \
+	  ngu aim mega gcpo $(NINE_ARGS) --output results/baselines_tuned_2M
 
 bench: $(STAMP)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
