@@ -182,8 +182,18 @@ def test_bad_input_is_refused_with_a_reason():
         envs.step(np.array([[0.0, np.nan], [0.0, 0.0]]))
 
 
-def test_the_trainer_steps_the_batched_env_unless_told_or_a_baseline_needs_goals():
+def test_the_trainer_steps_the_batched_env_unless_told():
+    from reff_policy.baselines import make_baseline
+
     assert isinstance(make_envs(TrainConfig(num_envs=2, method='ppo')), PointTaskVectorEnv)
+    # The goal-setting baselines too, their goal source in the batched env.
+    for method in ('mega', 'gcpo'):
+        config = TrainConfig(num_envs=2, method=method)
+        baseline = make_baseline(config, 140, 2)
+        envs = make_envs(config, baseline)
+        assert isinstance(envs, PointTaskVectorEnv) and envs.goal_source is baseline.goals
+        assert envs.positions
+        envs.close()
     assert isinstance(make_envs(TrainConfig(num_envs=2, method='ppo', vector_env='sync')),
                       gymnasium.vector.SyncVectorEnv)
     reff = make_envs(TrainConfig(num_envs=2, method='reff'))
@@ -192,3 +202,80 @@ def test_the_trainer_steps_the_batched_env_unless_told_or_a_baseline_needs_goals
     assert np.isfinite(info['r_eff']).all()
     with pytest.raises(ValueError, match='vector_env'):
         TrainConfig(vector_env='async')
+
+
+class Alternating:
+    """A goal source of fixed habits, for both sides of a comparison.
+
+    In turn: 0.9 m ahead of the spawn for 60 steps; 0.9 m to its left for 60; none; 3 m
+    behind for 25 steps (too far: its time runs out). Reached within 0.3 m; every other
+    goal ends the episode when reached.
+    """
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def choose(self, position: np.ndarray) -> object | None:
+        from reff_policy.baselines.mega import BehaviourGoal
+
+        self.calls += 1
+        turn = self.calls % 4
+        if turn == 3:
+            return None
+        offset, steps = {1: ((0.9, 0.0), 60), 2: ((0.0, 0.9), 60), 0: ((-3.0, 0.0), 25)}[turn]
+        return BehaviourGoal(position + np.array(offset), 0.3, steps,
+                             terminate=self.calls % 2 == 0)
+
+
+def test_behaviour_goals_in_the_batched_env_are_the_single_envs_with_the_goal_wrapper():
+    from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
+
+    n, steps = 3, 600
+    batched = gymnasium.make_vec('reff/Navigation1-v0', num_envs=n, max_episode_steps=150,
+                                 positions=True, goal_source=Alternating())
+    peer_source = Alternating()
+    single = gymnasium.make_vec(
+        'reff/Navigation1-v0', num_envs=n, vectorization_mode='sync', max_episode_steps=150,
+        vector_kwargs={'autoreset_mode': AutoresetMode.SAME_STEP},
+        wrappers=[lambda env: BehaviourGoalWrapper(env, peer_source), PositionInfo,
+                  gymnasium.wrappers.RecordEpisodeStatistics])
+    first, first_info = batched.reset(seed=3)
+    peer, peer_info = single.reset(seed=3)
+    np.testing.assert_allclose(first, peer, atol=1e-5)
+    assert first_info.keys() == peer_info.keys() and first_info['behaviour_goal'].tolist() == [
+        True, True, False]
+    clean = np.ones(n, dtype=bool)
+    reached = ended_by_reaching = compared = expired = 0
+    for _ in range(steps):
+        pursuing = batched.unwrapped._pursuing.copy()
+        # Steer at the goal each robot pursues (the same actions to both).
+        goal = batched._pursued_goal()
+        x, y, yaw = batched.pose.T
+        turn = np.angle(np.exp(1j * (np.arctan2(goal[:, 1] - y, goal[:, 0] - x) - yaw)))
+        actions = np.stack([np.full(n, 0.08), np.clip(2.0 * turn, -1, 1)], axis=1)
+        mine, theirs = batched.step(actions), single.step(actions)
+        clean &= ~touched(batched, single)
+        expired += int((pursuing & ~batched.unwrapped._pursuing & ~mine[2] & ~mine[3]
+                        & ~mine[4]['behaviour_goal_reached']).sum())
+        mine_info, their_info = flat(mine[4]), flat(theirs[4])
+        assert mine_info.keys() == their_info.keys()
+        ended = theirs[2] | theirs[3]
+        for k in np.flatnonzero(clean):
+            compared += 1
+            for part in (0, 1, 2, 3):
+                np.testing.assert_allclose(mine[part][k], theirs[part][k], atol=1e-5)
+            for key, value in their_info.items():
+                if key.endswith('final_obs'):
+                    if ended[k]:
+                        np.testing.assert_allclose(mine_info[key][k], value[k], atol=1e-5)
+                elif not key.endswith('.t'):
+                    np.testing.assert_allclose(np.asarray(mine_info[key][k], dtype=float),
+                                               np.asarray(value[k], dtype=float), atol=1e-5,
+                                               err_msg=key)
+            hit = their_info.get('final_info.behaviour_goal_reached', np.zeros(n))[k] if ended[
+                k] else their_info['behaviour_goal_reached'][k]
+            reached += bool(hit)
+            ended_by_reaching += bool(ended[k] and hit)
+        clean |= ended
+    assert compared > steps and reached >= 4 and ended_by_reaching >= 1 and expired >= 1
+    assert batched.unwrapped.goal_source.calls == peer_source.calls > n

@@ -87,15 +87,15 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
         # Episode statistics of the env's own r_ext, whatever the training reward adds.
         return gymnasium.wrappers.RecordEpisodeStatistics(env)
 
-    goals = baseline is not None and baseline.goals is not None
-    if config.vector_env == 'batched' and not config.gym_env and not goals:
+    if config.vector_env == 'batched' and not config.gym_env:
         envs = gymnasium.make_vec(
             config.env_id, num_envs=config.num_envs, vectorization_mode='vector_entry_point',
             max_episode_steps=config.max_episode_steps, robot_model=config.robot_model,
             reward_mode=config.reward_mode, sparse_every=config.sparse_every,
             max_dist=config.reward.max_dist, fade_mode=config.fade_mode,
             graph_lidar=config.graph_lidar, layout_mode=config.layout_mode,
-            positions=baseline is not None and baseline.needs_positions)
+            positions=baseline is not None and baseline.needs_positions,
+            goal_source=None if baseline is None else baseline.goals)
     else:
         envs = gymnasium.vector.SyncVectorEnv(
             [make] * config.num_envs, autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)

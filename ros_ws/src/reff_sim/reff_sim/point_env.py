@@ -331,8 +331,19 @@ class PointTaskEnv(gymnasium.Env):
     def _info(self, dense: float, costs: dict[str, float], success: bool) -> dict[str, Any]:
         info: dict[str, Any] = {f'cost_{name}': value for name, value in costs.items()}
         info.update(cost=1.0 if any(costs.values()) else 0.0, dense_reward=dense,
-                    success=success, goal_visible=bool(self._lidar[self.goal_category].any()),
-                    goal_distance=self._goal_distance)
+                    success=success)
+        info.update(self.view_info())
+        return info
+
+    def view_info(self) -> dict[str, Any]:
+        """Return the info entries that describe the current observation.
+
+        ``goal_visible``, ``goal_distance`` (to the goal pursued) and, with the unaliased
+        graph LiDAR, ``graph_lidar``: what a wrapper that changes the observation (a
+        behaviour goal) gives again with it.
+        """
+        info: dict[str, Any] = {'goal_visible': bool(self._lidar[self.goal_category].any()),
+                                'goal_distance': self._goal_distance}
         if self._graph is not None:
             info['graph_lidar'] = self._graph.ravel().astype(np.float32)
         return info

@@ -21,10 +21,15 @@ trainer's) an ended env is reset within the step, its last observation in
 ``t``) in ``final_info``; with NEXT_STEP (Gymnasium's default) the step after the end
 resets it.
 
-Every option of the single env except ``render_mode`` and behaviour goals (for those
-use ``SyncVectorEnv``): both LiDAR types, robot models, reward modes, fades and graph
-LiDARs. ``positions=True`` adds ``position`` and ``goal_position`` to every info, as the
-baselines' ``PositionInfo`` wrapper does. Reachable as
+Every option of the single env except ``render_mode``: both LiDAR types, robot models,
+reward modes, fades and graph LiDARs. ``positions=True`` adds ``position`` and
+``goal_position`` (the goal pursued) to every info, as the baselines' ``PositionInfo``
+wrapper does. ``goal_source`` gives behaviour goals as the baselines'
+``BehaviourGoalWrapper`` does over single envs: at each env's reset, in env order,
+``goal_source.choose(robot_xy)`` returns None or a goal (``position``, ``reach_radius``,
+``max_steps``, ``terminate``) that the env pursues as :meth:`PointTaskEnv.set_behaviour_goal`
+does, and the reset's info says which envs got one (``behaviour_goal``); behaviour goals need
+the pseudo LiDAR. Reachable as
 ``gymnasium.make_vec('reff/Navigation1-v0', num_envs=20,
 vectorization_mode='vector_entry_point')`` for every id.
 """
@@ -92,7 +97,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                  robot_model: str = 'upstream', graph_lidar: str = 'observed',
                  layout_mode: str = 'upstream', positions: bool = False,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, goal_source: object | None = None) -> None:
         """Build ``num_envs`` worlds of ``task`` at ``level``; the options are PointTaskEnv's."""
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f'num_envs must be an integer >= 1, got {num_envs!r}')
@@ -102,6 +107,9 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         if render_mode is not None:
             raise ValueError('the batched env does not render; use SyncVectorEnv of '
                              "PointTaskEnv(render_mode='rgb_array')")
+        if goal_source is not None and lidar_type != 'pseudo':
+            raise ValueError('behaviour goals need the pseudo LiDAR (the natural LiDAR only '
+                             'sees bodies)')
         autoreset_mode = AutoresetMode(autoreset_mode)
         if autoreset_mode not in AUTORESET_MODES:
             raise ValueError(f'autoreset_mode must be one of {AUTORESET_MODES}, got '
@@ -130,6 +138,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self.fade_mode, self.graph_lidar, self.layout_mode = fade_mode, graph_lidar, layout_mode
         self.robot_config, self.robot_model = robot, robot_model
         self.positions = positions
+        self.goal_source = goal_source
         self.cost_names = cost_names(self.spec_task)
 
         self.world = PyBulletWorld(dt=0.02)
@@ -149,6 +158,12 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self._steps = np.zeros(n, dtype=np.int64)
         self._time = np.zeros(n)
         self._goal_distance = np.zeros(n)
+        self._pursuing = np.zeros(n, dtype=bool)
+        """Per env: a behaviour goal stands in for the task goal."""
+        self._behaviour_goal = np.zeros((n, 2))
+        self._reach_radius = np.zeros(n)
+        self._behaviour_steps = np.zeros(n, dtype=np.int64)
+        self._terminate_on_reach = np.zeros(n, dtype=bool)
         self._speeds = np.zeros((n, count))
         self._lidar = np.zeros((n, len(self.categories), num_bins))
         self._graph = np.zeros_like(self._lidar) if graph_lidar == 'unaliased' else None
@@ -228,6 +243,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                 self._rngs[env], _ = gymnasium.utils.seeding.np_random(value)
         everyone = np.arange(self.num_envs)
         self._reset_envs(everyone)
+        self._choose_goals(everyone)
         self._observe(everyone)
         self._needs_reset[:] = False
         self._ready = True
@@ -256,33 +272,43 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self._read_objects()
 
         robot = self.pose[:, :2]
-        goal = self.object_positions[:, -1]
-        distance = np.hypot(robot[:, 0] - goal[:, 0], robot[:, 1] - goal[:, 1])
+        distance = self._distance_to(self._pursued_goal())
         progress = self._goal_distance - distance
         self._goal_distance = distance
         if self._button_goal:
             success = touching[:, 0].copy()
         else:
             success = distance <= self.spec_task.goal_size
+        # As the single env: a behaviour goal is reached within its radius, and touching the
+        # task goal meanwhile is no success; the task goal is back once it is reached or
+        # its steps are up.
+        pursuing = self._pursuing.copy()
+        success &= ~pursuing
+        behaviour_reached = pursuing & (distance <= self._reach_radius)
+        expired = pursuing & (behaviour_reached | (self._steps + 1 >= self._behaviour_steps))
+        if expired.any():
+            self._pursuing &= ~expired
+            self._goal_distance[expired] = self._distance_to(self.object_positions[:, -1])[expired]
         costs = step_costs(self.spec_task, robot, self.object_positions, touching,
                            self._speeds, touching_scenery)
         cost = np.zeros(self.num_envs)
         for value in costs.values():
             cost = np.maximum(cost, value)
-        rewards, dense = self.reward_rule(progress, success, self._steps, cost)
+        rewards, dense = self.reward_rule(progress, success | behaviour_reached, self._steps,
+                                          cost)
         self._steps += 1
         everyone = np.arange(self.num_envs)
         self._observe(everyone)
-        terminated = success.copy()
+        terminated = success | (behaviour_reached & self._terminate_on_reach)
         # As Gymnasium's TimeLimit: the last step truncates, success on it or not.
         truncated = self._steps >= self.max_episode_steps
         info = dict([(f'cost_{name}', costs[name]) for name in self.cost_names]
                     + [('cost', cost), ('dense_reward', dense), ('success', success),
                        ('goal_visible', self._goal_visible()),
-                       ('goal_distance', distance.copy())])
+                       ('goal_distance', self._goal_distance.copy())])
         if self._graph is not None:
             info['graph_lidar'] = self._graph_lidar()
-        info['behaviour_goal_reached'] = np.zeros(self.num_envs, dtype=bool)
+        info['behaviour_goal_reached'] = behaviour_reached
         if self.positions:
             info.update(self._position_info())
         info = self._with_masks(info)
@@ -290,6 +316,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         if restarting.size:
             # NEXT_STEP: these envs ended at the last step; this step only resets them.
             self._reset_envs(restarting)
+            self._choose_goals(restarting)
             self._observe(restarting)
             rewards[restarting] = 0.0
             terminated[restarting] = truncated[restarting] = False
@@ -330,6 +357,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                             value & ended if key.startswith('_') else _keep(ended, value))
                       for key, value in info.items()}
         self._reset_envs(which)
+        self._choose_goals(which)
         self._observe(which)
         top = self._merge_reset({key: value for key, value in info.items()
                                  if key not in ('episode', '_episode')}, ended)
@@ -352,6 +380,10 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                 merged[key] = np.where(_rows(reset, value), fresh[key], value)
             else:
                 merged[key] = _keep(~reset, value)
+        # A key only a reset gives (behaviour_goal) is there for the envs that reset.
+        for key, value in fresh.items():
+            if key not in info:
+                merged[key], merged[f'_{key}'] = _keep(reset, value), reset.copy()
         # A key no env has is not there at all.
         return {key: value for key, value in merged.items()
                 if (key if key.startswith('_') else f'_{key}') not in merged
@@ -376,11 +408,42 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
             info['graph_lidar'] = self._graph_lidar()
         if self.positions:
             info.update(self._position_info())
+        if self.goal_source is not None:
+            info['behaviour_goal'] = self._pursuing.copy()
         return info
 
     def _position_info(self) -> dict[str, np.ndarray]:
-        return {'position': self.pose[:, :2].copy(),
-                'goal_position': self.object_positions[:, -1].copy()}
+        return {'position': self.pose[:, :2].copy(), 'goal_position': self._pursued_goal()}
+
+    def _pursued_goal(self) -> np.ndarray:
+        """Return each env's goal pursued: its behaviour goal, else the task goal."""
+        return np.where(self._pursuing[:, None], self._behaviour_goal,
+                        self.object_positions[:, -1])
+
+    def _distance_to(self, goal: np.ndarray) -> np.ndarray:
+        robot = self.pose[:, :2]
+        return np.hypot(robot[:, 0] - goal[:, 0], robot[:, 1] - goal[:, 1])
+
+    def _choose_goals(self, which: np.ndarray) -> None:
+        """Ask the goal source, env by env, for the behaviour goals of new episodes."""
+        if self.goal_source is None:
+            return
+        for env in which:
+            goal = self.goal_source.choose(self.pose[env, :2].copy())
+            if goal is None:
+                continue
+            position = np.asarray(goal.position, dtype=np.float64)
+            if position.shape != (2,) or not np.isfinite(position).all():
+                raise ValueError(f'a behaviour goal is a finite (x, y), got {position!r}')
+            if not (goal.reach_radius > 0 and goal.max_steps >= 1):
+                raise ValueError(f'reach_radius must be > 0 and max_steps >= 1, got '
+                                 f'{goal.reach_radius} and {goal.max_steps}')
+            self._pursuing[env] = True
+            self._behaviour_goal[env] = position
+            self._reach_radius[env] = float(goal.reach_radius)
+            self._behaviour_steps[env] = int(goal.max_steps)
+            self._terminate_on_reach[env] = bool(goal.terminate)
+            self._goal_distance[env] = float(np.hypot(*(self.pose[env, :2] - position)))
 
     def _goal_visible(self) -> np.ndarray:
         return self._lidar[:, self.goal_category].any(axis=1)
@@ -409,6 +472,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         self._velocity[which] = self._commanded[which] = self._end_velocity[which] = 0.0
         self._acceleration[which] = self._end_acceleration[which] = 0.0
         self._steps[which] = 0
+        self._pursuing[which] = False
         self._time[which] = 0.0
         self._returns[which] = 0.0
         self._speeds[which] = 0.0
@@ -539,8 +603,13 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         """Compute the observations of the envs in ``which``."""
         which = np.asarray(which, dtype=np.int64)
         x, y, yaw = self.pose[:, 0], self.pose[:, 1], self.pose[:, 2]
+        positions = self.object_positions
+        if self._pursuing.any():
+            # The LiDAR shows a behaviour goal where the task goal would be.
+            positions = positions.copy()
+            positions[:, -1] = self._pursued_goal()
         if self.lidar_type == 'pseudo':
-            _pseudo_lidar_batch(x, y, yaw, self.object_positions, self._lidar_category,
+            _pseudo_lidar_batch(x, y, yaw, positions, self._lidar_category,
                                 self.num_bins, self.max_dist, True, which, self._lidar)
         else:
             height = self.robot_config.height
@@ -549,7 +618,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                               yaw[env], len(self.categories), self.num_bins, self.max_dist,
                               self._lidar[env])
         if self._graph is not None:
-            _pseudo_lidar_batch(x, y, yaw, self.object_positions, self._lidar_category,
+            _pseudo_lidar_batch(x, y, yaw, positions, self._lidar_category,
                                 self.num_bins, self.max_dist, False, which, self._graph)
         if self.fade_mode == 'lidar' and self.fade_steps is not None:
             alpha = fade_alpha(self._steps[which], self.fade_steps)

@@ -50,4 +50,6 @@ class BehaviourGoalWrapper(gymnasium.Wrapper):
         if goal is not None:
             observation = self.env.unwrapped.set_behaviour_goal(
                 goal.position, goal.reach_radius, goal.max_steps, goal.terminate)
+            # The info describes the observation returned: the behaviour goal's.
+            info.update(self.env.unwrapped.view_info())
         return observation, info
