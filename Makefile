@@ -17,7 +17,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: nine-tasks baselines-tuned venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
+.PHONY: nine-tasks baselines-tuned appendix venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
 
 venv: $(STAMP)
 
@@ -66,6 +66,25 @@ nine-tasks: $(STAMP)
 	  --output results/nine_2M
 	$(VENV)/bin/reff_benchmark --tasks navigation2 building2 fading2 --methods ppo ppo_ent reff \
 	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --output results/nine_2M/level2
+
+# The appendix experiments in the same protocol (docs/training.md), each option set in a runs
+# folder of its own: A.9's tau sweep and A.12's ablation (Figure 23) on one task per family at
+# level 1, 2 seeds; A.14's dense reward (K = 1) on levels 0 and 2, 3 seeds. tau 0.10 and the
+# sparse reward are the nine-task grid's own runs.
+LEVEL1 = navigation1 building1 fading1
+appendix: $(STAMP)
+	for tau in 0.08 0.09 0.11 0.12; do \
+	  $(VENV)/bin/reff_benchmark --tasks $(LEVEL1) --methods reff --seeds 1 2 \
+	    --tuned results/tuning_1M/best.json --method-args "reff=--tau $$tau" \
+	    --runs results/appendix_2M/tau_$$tau/runs --output results/appendix_2M/tau_$$tau || exit 1; \
+	done
+	$(VENV)/bin/reff_benchmark --tasks $(LEVEL1) --methods reff --seeds 1 2 \
+	  --tuned results/tuning_1M/best.json --method-args "reff=--no-join-representatives" \
+	  --runs results/appendix_2M/no_joins/runs --output results/appendix_2M/no_joins
+	$(VENV)/bin/reff_benchmark --tasks navigation0 building0 fading0 navigation2 building2 \
+	  fading2 --methods reff --seeds 1 2 3 --tuned results/tuning_1M/best.json \
+	  --method-args "reff=--sparse-every 1" \
+	  --runs results/appendix_2M/dense/runs --output results/appendix_2M/dense
 
 # The six baselines on navigation1 at their tuned values, beside ppo, ppo_ent and reff (the
 # nine-task grid's own navigation1 runs).
