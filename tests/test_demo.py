@@ -106,6 +106,7 @@ def test_demo_runs_one_short_episode_end_to_end(tmp_path):
     assert 'world_episode_0.png' in result.stdout  # listed among what was written
 
 
+@pytest.mark.slow
 def test_demo_timeout_stops_and_evaluates_what_was_recorded(tmp_path):
     bag, output = tmp_path / 'bag', tmp_path / 'out'
     result = run_demo('--episodes', '50', '--max-episode-steps', '40', '--bag', str(bag),
