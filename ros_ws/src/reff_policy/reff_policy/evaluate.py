@@ -75,7 +75,6 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
             for _ in range(min(parallel, episodes))]
     base = envs[0].unwrapped
     reward_config = trained_reward(extra, base.categories, base.max_dist)
-    core = EffectiveResistanceReward(reward_config, num_envs=1, bearings=base.bearings)
     records = {'success': [], 'timesteps': [], 'normalised_reward': [], 'visibility': [],
                'value': [], 'resistance': [], 'steps': [], 'rint_negative_closer': []}
     next_episode = 0
@@ -86,8 +85,9 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
         entry['obs'], info = env.reset(seed=EVALUATION_SEED + next_episode)
         next_episode += 1
         entry.update(dense=[], seen=[], distance=info['goal_distance'], negative_closer=0)
-        # Each episode's own r_int tracker, for Table 4's count.
-        entry['tracker'].reset(base.lidar_view(entry['obs'])[None].astype(np.float64))
+        # Each episode's own r_int tracker (Table 4's count); its graphs give the V pairs too.
+        metrics = entry['tracker'].reset(base.lidar_view(entry['obs'])[None].astype(np.float64))
+        entry['graph'] = (float(metrics.resistance[0]), bool(metrics.goal_visible[0]))
 
     for env in envs:
         state.append({'live': True, 'tracker': EffectiveResistanceReward(
@@ -100,18 +100,18 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
             _, values = model(batch)
             actions = model.act_deterministic(batch).numpy()
         for index, k in enumerate(live):
-            lidar = base.lidar_view(state[k]['obs'])[None].astype(np.float64)
-            metrics = core.evaluate(lidar)
-            if metrics.goal_visible[0]:
+            resistance, visible = state[k]['graph']
+            if visible:
                 records['value'].append(float(values[index]))
-                records['resistance'].append(float(metrics.resistance[0]))
+                records['resistance'].append(resistance)
             observation, _, terminated, truncated, info = envs[k].step(actions[index])
             entry = state[k]
             entry['dense'].append(info['dense_reward'])
             entry['seen'].append(info['goal_visible'])
             entry['obs'] = observation
-            r_int = entry['tracker'].step_one(
-                base.lidar_view(observation).astype(np.float64))[0]
+            r_int, _, resistance, _, visible = entry['tracker'].step_one(
+                base.lidar_view(observation).astype(np.float64))
+            entry['graph'] = (resistance, visible)
             closer = info['goal_distance'] < entry['distance']
             entry['negative_closer'] += int(r_int < 0.0 and closer)
             entry['distance'] = info['goal_distance']
