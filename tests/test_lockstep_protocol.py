@@ -379,7 +379,7 @@ def test_a_lost_command_does_not_hang_the_run(fixed_policy):
     with ros_context() as context:
         sim = SimNode(context=context, parameter_overrides=[
             Parameter('lockstep', value=True), Parameter('seed', value=SEED),
-            Parameter('stall_timeout', value=0.5)])
+            Parameter('stall_timeout', value=0.5), Parameter('startup_timeout', value=1.5)])
         reward = RewardNode(context=context, parameter_overrides=[
             Parameter('categories', value=list(CATEGORIES)), Parameter('reliable', value=True),
             Parameter('use_step_records', value=True), Parameter('max_dist', value=3.0),
@@ -392,6 +392,9 @@ def test_a_lost_command_does_not_hang_the_run(fixed_policy):
         executor = SingleThreadedExecutor(context=context)
         for node in (sim, reward, probe.node, driver):
             executor.add_node(node)
+        # Before the session's first command the longer startup timeout applies: no stall yet.
+        spin_until(executor, lambda: sim.counts['stalls'] > 0, 1.0)
+        assert sim.counts['stalls'] == 0 and len(records) <= 1
         # The driver "loses" its answer to the first observation: the sim publishes it again,
         # and the reward node sends that stamp's reward again for whoever waits on it.
         assert spin_until(executor, lambda: len(records) >= 2 and len(rewards) >= 2, 10.0)

@@ -26,6 +26,7 @@ sim_node:
     odom_frame_id: odom
     session: ''                        # '' names it 's'; each start adds a random part
     stall_timeout: 2.0                 # lockstep: s without a command before re-publishing
+    startup_timeout: 30.0              # lockstep: the same for a session's first observation
     cmd_vel_stamped: false
 
 reward_node:

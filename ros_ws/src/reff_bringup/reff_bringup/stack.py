@@ -215,14 +215,22 @@ def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
     return start_processes({'policy_node': commands['policy_node']}, log_folder, processes)
 
 
-def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[str, int]:
-    """SIGINT every process, wait up to ``grace`` seconds, then kill; return exit codes.
+def stop(processes: dict[str, subprocess.Popen], grace: float = 30.0) -> dict[str, int]:
+    """Stop every process, wait up to ``grace`` seconds, then kill; return exit codes.
 
-    Asked to stop again while waiting (a second Ctrl-C), it kills what is left.
+    A node that is up gets SIGINT. One still starting (it has not logged its start-up
+    line: it may still be importing torch) gets SIGTERM, which ends it quietly before
+    its handlers are installed and cleanly after; its code then reads 0 as a clean stop
+    would. The grace is long because a node that is stopping is not hung: on a loaded
+    machine, destroying three nodes and ending three interpreters that loaded torch and
+    PyBullet can take more than ten seconds. Asked to stop again while waiting (a second
+    Ctrl-C), it kills what is left.
     """
-    for process in processes.values():
+    ready = getattr(processes, 'ready', {})
+    starting = {n for n in processes if n in ready and not ready[n].is_set()}
+    for name, process in processes.items():
         if process.poll() is None:
-            process.send_signal(signal.SIGINT)
+            process.send_signal(signal.SIGTERM if name in starting else signal.SIGINT)
     deadline = time.monotonic() + grace
     codes = {}
     for name, process in processes.items():
@@ -237,6 +245,8 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 10.0) -> dict[st
                 if other.poll() is None:
                     other.kill()
             codes[name] = process.wait()
+        if name in starting and codes[name] == -signal.SIGTERM:
+            codes[name] = 0
     return codes
 
 

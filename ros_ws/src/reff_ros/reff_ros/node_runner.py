@@ -61,16 +61,21 @@ def _watch_parent(launcher: int) -> None:
 
 
 class StopRequest:
-    """SIGINT, SIGTERM and SIGHUP raise KeyboardInterrupt, and are remembered.
+    """SIGINT, SIGTERM and SIGHUP stop the node, and are remembered.
 
-    A signal that lands while rclpy converts a message surfaces as a pybind
-    ``RuntimeError`` rather than KeyboardInterrupt; :attr:`requested` tells that
-    case from a real failure.
+    Outside a spin loop (a node's constructor, a recorder's or player's own loop) the
+    first signal raises KeyboardInterrupt. Inside :func:`spin_node`'s loop it only sets
+    :attr:`requested`, which the loop reads between bounded waits: an exception raised
+    through the executor's C++ dispatch is logged as a fatal callback error, and could
+    leave a node that is still running after its launcher gave up on it. A signal that
+    lands while rclpy converts a message surfaces as a pybind ``RuntimeError`` rather
+    than KeyboardInterrupt; :attr:`requested` tells that case from a real failure.
     """
 
     def __init__(self) -> None:
         """Install the handlers (main thread only)."""
         self.requested = False
+        self.spinning = False
         signal.signal(signal.SIGINT, self._handle)
         signal.signal(signal.SIGTERM, self._handle)
         signal.signal(signal.SIGHUP, self._handle)
@@ -79,7 +84,8 @@ class StopRequest:
         if self.requested:
             return  # already stopping: let the clean-up finish
         self.requested = True
-        raise KeyboardInterrupt
+        if not self.spinning:
+            raise KeyboardInterrupt
 
 
 def init_for_main(args: list[str] | None = None) -> StopRequest:
@@ -87,7 +93,13 @@ def init_for_main(args: list[str] | None = None) -> StopRequest:
     localhost_by_default()
     die_with_launcher()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    return StopRequest()
+    global _stop
+    _stop = StopRequest()
+    return _stop
+
+
+_stop: StopRequest | None = None
+"""This process's stop handling, once :func:`init_for_main` installed it."""
 
 
 def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
@@ -158,10 +170,16 @@ def make_executor(node: Node, default: str = 'single_threaded',
 
 def _spin(node: Node) -> int:
     executor = make_executor(node, NODE_EXECUTOR)
-    # A bounded wait: Python runs the signal handler only between waits. A node that
-    # sets ``finished`` (policy_node after online training) ends the loop.
-    while not getattr(node, 'finished', False):
-        executor.spin_once(timeout_sec=0.2)
+    stop = _stop if _stop is not None else StopRequest()
+    # A bounded wait: Python runs the signal handler only between waits, and the loop
+    # reads what it set. A node that sets ``finished`` (policy_node after online
+    # training) ends the loop too.
+    stop.spinning = True
+    try:
+        while not stop.requested and not getattr(node, 'finished', False):
+            executor.spin_once(timeout_sec=0.2)
+    finally:
+        stop.spinning = False
     return 0
 
 

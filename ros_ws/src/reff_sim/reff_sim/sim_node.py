@@ -26,7 +26,9 @@ one step per answered observation (:mod:`reff_ros.lockstep`): ``cmd_vel`` is
 a geometry_msgs/TwistStamped whose stamp is the observation's, every other
 command (another stamp, a duplicate, another session's) is dropped and counted
 in ``/diagnostics``, and an observation left unanswered for ``stall_timeout``
-seconds is published again. Otherwise a timer steps it at ``rate`` Hz with the
+seconds is published again (the session's first, ``startup_timeout``: its streams are
+kept for late joiners, and matching three processes' topics on a loaded machine can
+take longer than a stall). Otherwise a timer steps it at ``rate`` Hz with the
 latest ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
 ``cmd_vel_stamped``). Either way linear.x is in m/s and angular.z in rad/s,
 mapped to the action by the robot's top speed and yaw rate (1.5 m/s, 3 rad/s; under the
@@ -93,6 +95,7 @@ class SimNodeConfig:
     odom_frame_id: str
     session: str
     stall_timeout: float
+    startup_timeout: float
     cmd_vel_stamped: bool
 
 
@@ -199,6 +202,11 @@ class SimNode(Node):
                 'lockstep: seconds without a valid command before the pending observation is '
                 'published again (0 never)', floating_point_range=[FloatingPointRange(
                     from_value=0.0, to_value=3600.0)])),
+            ('startup_timeout', 30.0, _descriptor(
+                "lockstep: the stall timeout of a session's first observation, until its "
+                'first command arrives (the larger of the two applies; its streams are kept '
+                'for late joiners, so waiting longer loses nothing)',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])),
             ('cmd_vel_stamped', False, _descriptor(
                 'when not in lockstep, read cmd_vel as geometry_msgs/TwistStamped '
                 '(lockstep always does)')),
@@ -239,13 +247,16 @@ class SimNode(Node):
         if self.gate.pending is None or self._cmd_subscription.get_publisher_count() == 0:
             self._pending_since = now
             return
-        if now - self._pending_since < self.config.stall_timeout:
+        # Before the session's first command the answering nodes may still be matching
+        # their topics: the first observation, kept for late joiners, is not lost.
+        timeout = (self.config.stall_timeout if self.counts['commands']
+                   else max(self.config.stall_timeout, self.config.startup_timeout))
+        if now - self._pending_since < timeout:
             return
         self.counts['stalls'] += 1
         if self.counts['stalls'] == 1:
             self.get_logger().warning(
-                f'no command for {self.config.stall_timeout:g} s: publishing the pending '
-                'observation again')
+                f'no command for {timeout:g} s: publishing the pending observation again')
         for publisher, message in self._last_observation:
             publisher.publish(message)
         self._pending_since = now
