@@ -101,6 +101,9 @@ def test_recorder_writes_a_complete_bag_on_ctrl_c(tmp_path):
         # Stop only once every message is in: the 300 reliable ones after the scans.
         assert spin_until(executor, lambda: recorder_counts(diagnostics).get('written')
                           == heard + 300, 30.0), recorder_counts(diagnostics)
+        # And each topic's share, by name.
+        counts = recorder_counts(diagnostics)
+        assert (counts['received /test/scan'], counts['received /test/reliable']) == (heard, 300)
     recorder.send_signal(signal.SIGINT)
     output, _ = recorder.communicate(timeout=30)
     assert recorder.returncode == 0, output

@@ -204,12 +204,21 @@ def test_the_trainer_steps_the_batched_env_unless_told():
         TrainConfig(vector_env='async')
 
 
+def mask_key(key: str) -> str:
+    """Return the key of the mask that says which sub-environments carry ``key``."""
+    head, _, last = key.rpartition('.')
+    if last.startswith('_'):
+        return key  # a mask masks itself
+    return f'{head}._{last}' if head else f'_{last}'
+
+
 class Alternating:
     """A goal source of fixed habits, for both sides of a comparison.
 
-    In turn: 0.9 m ahead of the spawn for 60 steps; 0.9 m to its left for 60; none; 3 m
-    behind for 25 steps (too far: its time runs out). Reached within 0.3 m; every other
-    goal ends the episode when reached.
+    By the spawn position (the same on both sides, whatever another robot did): 0.9 m
+    ahead of the spawn for 60 steps; 0.9 m to its left for 60; none; 3 m behind for 25
+    steps (too far: its time runs out). Reached within 0.3 m; the second and fourth kinds
+    end the episode when reached.
     """
 
     def __init__(self) -> None:
@@ -219,18 +228,17 @@ class Alternating:
         from reff_policy.baselines.mega import BehaviourGoal
 
         self.calls += 1
-        turn = self.calls % 4
+        turn = int(abs(position[0]) * 1000.0) % 4
         if turn == 3:
             return None
         offset, steps = {1: ((0.9, 0.0), 60), 2: ((0.0, 0.9), 60), 0: ((-3.0, 0.0), 25)}[turn]
-        return BehaviourGoal(position + np.array(offset), 0.3, steps,
-                             terminate=self.calls % 2 == 0)
+        return BehaviourGoal(position + np.array(offset), 0.3, steps, terminate=turn != 1)
 
 
 def test_behaviour_goals_in_the_batched_env_are_the_single_envs_with_the_goal_wrapper():
     from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
 
-    n, steps = 3, 600
+    n, steps = 4, 600
     batched = gymnasium.make_vec('reff/Navigation1-v0', num_envs=n, max_episode_steps=150,
                                  positions=True, goal_source=Alternating())
     peer_source = Alternating()
@@ -242,9 +250,12 @@ def test_behaviour_goals_in_the_batched_env_are_the_single_envs_with_the_goal_wr
     first, first_info = batched.reset(seed=3)
     peer, peer_info = single.reset(seed=3)
     np.testing.assert_allclose(first, peer, atol=1e-5)
-    assert first_info.keys() == peer_info.keys() and first_info['behaviour_goal'].tolist() == [
-        True, True, False]
+    assert first_info.keys() == peer_info.keys()
+    assert first_info['behaviour_goal'].tolist() == peer_info['behaviour_goal'].tolist()
+    # A robot that touched something may drift from its peer (contacts are approximate):
+    # it is compared again once both sides start its same next episode on the same step.
     clean = np.ones(n, dtype=bool)
+    episodes_mine, episodes_theirs = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
     reached = ended_by_reaching = compared = expired = 0
     for _ in range(steps):
         pursuing = batched.unwrapped._pursuing.copy()
@@ -258,13 +269,21 @@ def test_behaviour_goals_in_the_batched_env_are_the_single_envs_with_the_goal_wr
         expired += int((pursuing & ~batched.unwrapped._pursuing & ~mine[2] & ~mine[3]
                         & ~mine[4]['behaviour_goal_reached']).sum())
         mine_info, their_info = flat(mine[4]), flat(theirs[4])
-        assert mine_info.keys() == their_info.keys()
+        if clean.all():
+            assert mine_info.keys() == their_info.keys()
         ended = theirs[2] | theirs[3]
         for k in np.flatnonzero(clean):
             compared += 1
             for part in (0, 1, 2, 3):
                 np.testing.assert_allclose(mine[part][k], theirs[part][k], atol=1e-5)
+            # A robot that touched something may end an episode the other side does not:
+            # an info key only one side has must then be masked off for this clean robot.
+            for one, other in ((mine_info, their_info), (their_info, mine_info)):
+                for key in one.keys() - other.keys():
+                    assert not one[mask_key(key)][k], (key, k)
             for key, value in their_info.items():
+                if key not in mine_info:
+                    continue
                 if key.endswith('final_obs'):
                     if ended[k]:
                         np.testing.assert_allclose(mine_info[key][k], value[k], atol=1e-5)
@@ -276,6 +295,9 @@ def test_behaviour_goals_in_the_batched_env_are_the_single_envs_with_the_goal_wr
                 k] else their_info['behaviour_goal_reached'][k]
             reached += bool(hit)
             ended_by_reaching += bool(ended[k] and hit)
-        clean |= ended
-    assert compared > steps and reached >= 4 and ended_by_reaching >= 1 and expired >= 1
-    assert batched.unwrapped.goal_source.calls == peer_source.calls > n
+        episodes_mine += mine[2] | mine[3]
+        episodes_theirs += ended
+        clean |= ended & (mine[2] | mine[3]) & (episodes_mine == episodes_theirs)
+    assert compared > steps and reached >= 4 and ended_by_reaching >= 1 and expired >= 1, (
+        compared, reached, ended_by_reaching, expired)
+    assert batched.unwrapped.goal_source.calls > n and peer_source.calls > n

@@ -11,14 +11,16 @@ profiles are stored with the topic. Chunks are written out at least every
 a file that ``reff_bag_recover`` completes. A destination that exists, cannot be
 written or has less than ``min_free_space`` MiB free fails at start; a write
 error later (a full disk) stops the recording, keeps what was written and exits
-non-zero. ``/diagnostics`` reports received, written and dropped messages and
-the recorder's CPU use.
+non-zero. ``/diagnostics`` reports received, written and dropped messages (and
+the messages received on each topic, as ``received <topic>``) and the
+recorder's CPU use.
 
     reff_record -o bags/run1 [TOPIC ...] [--all]
     ros2 run reff_bags recorder_node --ros-args -p output:=bags/run1
 """
 
 import argparse
+from collections import Counter
 from datetime import datetime
 from functools import partial
 import re
@@ -79,6 +81,7 @@ class RecorderNode(Node):
         self.writer = BagWriter(self.output, chunk_size=chunk_size,
                                 min_free_bytes=min_free * 2**20)
         self.received = 0
+        self.received_by_channel: Counter = Counter()
         self.failed: str | None = None
         self._channels: dict[str, int] = {}
         self._subscriptions_by_topic = {}
@@ -164,6 +167,7 @@ class RecorderNode(Node):
     def _record(self, channel: int, data: bytes, info: dict) -> None:
         log_time = self.get_clock().now().nanoseconds
         self.received += 1
+        self.received_by_channel[channel] += 1
         if self.failed:
             return
         try:
@@ -204,6 +208,9 @@ class RecorderNode(Node):
             message=self.failed or 'recording')
         status.values = [KeyValue(key=k, value=f'{v:.1f}' if isinstance(v, float) else str(v))
                          for k, v in self.counts().items()]
+        status.values += [KeyValue(key=f'received {topic}',
+                                   value=str(self.received_by_channel[channel]))
+                          for topic, channel in sorted(self._channels.items())]
         message = DiagnosticArray(status=[status])
         message.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(message)

@@ -20,6 +20,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -90,6 +91,39 @@ class EpisodeWatcher:
         self.node.create_subscription(DiagnosticArray, 'reff/step', self._on_step, qos.LOCKSTEP)
         self.node.create_subscription(DiagnosticArray, 'reff/episode', self._on_episode,
                                       qos.LOCKSTEP)
+        # The commands, and how many of them the recorder says it has: the demo stops the
+        # nodes only once the bag holds every command (a recorder that joins cmd_vel late
+        # gets its history, which takes a moment to arrive).
+        self.commands = 0
+        self.recorded_commands = 0
+        self.node.create_subscription(TwistStamped, 'cmd_vel', self._on_command, qos.LOCKSTEP)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      qos.RELIABLE)
+
+    def _on_command(self, message: object) -> None:
+        self.commands += 1
+
+    def _on_diagnostics(self, message: object) -> None:
+        for status in message.status:
+            if status.name == 'recorder_node':
+                for pair in status.values:
+                    if pair.key == 'received /cmd_vel':
+                        self.recorded_commands = int(pair.value)
+
+    def wait_for_recorder(self, timeout: float) -> bool:
+        """Spin until the recorder reports the commands heard here so far; say if it did.
+
+        The run goes on meanwhile: the recorder's count, a second old, chases the ones
+        heard until now, not the ones still coming.
+        """
+        self.spin(0.1)
+        heard = self.commands
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.recorded_commands >= heard:
+                return True
+            self.spin(0.1)
+        return False
 
     def _on_step(self, message: object) -> None:
         record = read_record(message)
@@ -230,9 +264,11 @@ def run_demo(args: argparse.Namespace) -> int:
         print('reff_demo: interrupted; evaluating what was recorded', flush=True)
     finally:
         # cmd_vel keeps its last 1000 commands for late joiners (lockstep QoS); a very
-        # short run may end before the recorder has found it, so give it the chance.
-        _wait_for_line(logs / 'recorder_node.log', 'recording /cmd_vel',
-                       recorder['recorder_node'], 5.0)
+        # short run may end before the recorder has found it, or before its history has
+        # arrived, so give it the chance (its diagnostics count what it received).
+        if _wait_for_line(logs / 'recorder_node.log', 'recording /cmd_vel',
+                          recorder['recorder_node'], 10.0):
+            watcher.wait_for_recorder(10.0)
         codes = stop(nodes)
         watcher.spin(0.5)
         codes.update(stop(recorder))
