@@ -247,7 +247,7 @@ def test_loss_plateau_is_the_update_after_the_last_one_off_the_final_level(tmp_p
     assert loss_plateau(tmp_path / 'missing.csv') is None
 
 
-def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
+def test_benchmark_grid_trains_evaluates_and_reports(tmp_path, capsys):
     from reff_policy.benchmark import main
 
     small = '--num-envs 2 --rollout-steps 64 --minibatch-size 64 --max-episode-steps 100'
@@ -256,6 +256,10 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path):
                  '--train-args', small,
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'results')])
     assert code == 0
+    # Each run was evaluated in its slot as soon as it was trained.
+    assert (tmp_path / 'runs' / 'fading0__reff__1' / 'evaluation_2.json.gz').stat().st_mtime < (
+        tmp_path / 'results' / 'report.md').stat().st_mtime
+    assert 'evaluating fading0 reff seed 1' in capsys.readouterr().out
     report = (tmp_path / 'results' / 'report.md').read_text()
     assert '## fading0' in report and '| ppo | 1 | 2 |' in report and '| reff | 1 | 2 |' in report
     assert (tmp_path / 'results' / 'fading0_learning_curves.png').is_file()

@@ -96,8 +96,18 @@ def options_line(args: argparse.Namespace) -> str:
     return f' Options: {"; ".join(parts)}{source}.' if parts else ''
 
 
+EVALUATE_RUN = ('import sys; from pathlib import Path; from reff_policy.benchmark import '
+                'evaluation_of; evaluation_of(Path(sys.argv[1]), int(sys.argv[2]))')
+"""What a job slot runs after a run's training: its evaluation, cached beside it."""
+
+
 def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> None:
-    """Train every run of the grid that has not finished, ``--jobs`` at a time."""
+    """Train every run of the grid that has not finished, ``--jobs`` at a time.
+
+    On the local backend each run is evaluated in its slot as soon as it is trained, so
+    a finished run is whole (weights, metrics, evaluation) and can be kept long before
+    the grid ends; the report then reads the cached evaluations.
+    """
     pending = [item for item in grid
                if not finished(run_folder(args.runs, *item), args.total_steps)]
     if args.backend == 'ray':
@@ -105,21 +115,31 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
         if pending:
             train_on_ray([train_arguments(*item, args) for item in pending], args)
         return
-    running: list[subprocess.Popen] = []
+    running: dict[subprocess.Popen, tuple[tuple[str, str, int], bool]] = {}
     while pending or running:
         while pending and len(running) < args.jobs:
-            task, method, seed = pending.pop(0)
+            item = pending.pop(0)
+            task, method, seed = item
             command = [sys.executable, '-m', 'reff_policy.train', '--resume'] + train_arguments(
                 task, method, seed, args)
             log = open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a')
             print(f'training {task} {method} seed {seed}', flush=True)
-            running.append(subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT))
+            running[subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)] = (
+                item, False)
         time.sleep(1.0)
-        for process in list(running):
-            if process.poll() is not None:
-                running.remove(process)
-                if process.returncode != 0:
-                    raise RuntimeError(f'a training run failed: {process.args}')
+        for process, (item, evaluating) in list(running.items()):
+            if process.poll() is None:
+                continue
+            del running[process]
+            if process.returncode != 0:
+                raise RuntimeError(f'a training run failed: {process.args}')
+            if not evaluating and getattr(args, 'episodes', 0):
+                task, method, seed = item
+                print(f'evaluating {task} {method} seed {seed}', flush=True)
+                log = open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a')
+                running[subprocess.Popen(
+                    [sys.executable, '-c', EVALUATE_RUN, str(run_folder(args.runs, *item)),
+                     str(args.episodes)], stdout=log, stderr=subprocess.STDOUT)] = (item, True)
 
 
 def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
