@@ -17,7 +17,7 @@ from conftest import REPO
 from reff_bags.bag_metrics import evaluate_bag
 from reff_bags.bag_reader import BagError
 from reff_bags.bag_writer import BagWriter
-from reff_bringup.demo import evaluate_and_draw, main, SHIPPED_CHECKPOINTS
+from reff_bringup.demo import evaluate_and_draw, main, shipped_checkpoint, TASK_NAMES
 from reff_policy.checkpoint import load_checkpoint
 from ros_helpers import fresh_domain
 
@@ -153,20 +153,34 @@ def test_a_bag_the_recorder_heard_nothing_in_gives_a_report_of_no_episodes(tmp_p
         evaluate_bag(bag)
 
 
+SHIPPED = {name: shipped_checkpoint(name, REPO) for name in TASK_NAMES}
+UNSHIPPED = [name for name, path in SHIPPED.items() if path is None]
+
+
 def test_each_shipped_checkpoint_is_a_reff_policy_of_its_task():
-    assert {'navigation1', 'fading1'} <= SHIPPED_CHECKPOINTS.keys()
-    for name, path in SHIPPED_CHECKPOINTS.items():
+    assert SHIPPED['navigation1'] is not None and SHIPPED['fading1'] is not None
+    for name, path in SHIPPED.items():
+        if path is None:
+            continue
         _, layout, extra = load_checkpoint(REPO / path)
         config = json.loads(extra['config'])
         assert (layout.name, config['method']) == (name, 'reff'), path
         assert (REPO / path).with_name('metrics.csv').is_file()
+    # The nine-task grid's run takes over from the pilot's once it is committed.
+    assert shipped_checkpoint('navigation1', REPO).parts[:2] == (
+        ('results', 'nine_2M') if (REPO / 'results/nine_2M/runs/navigation1__reff__1/final.pt')
+        .is_file() else ('results', 'pilot_2M'))
+    assert shipped_checkpoint('navigation1', REPO / 'nowhere') is None
 
 
 @pytest.mark.parametrize('options, message', [
-    (('--task', 'building', '--level', '2'), 'no shipped checkpoint for building2'),
-    (('--task', 'fading', '--checkpoint', str(SHIPPED_CHECKPOINTS['navigation1'])),
+    (('--task', UNSHIPPED[0][:-1], '--level', UNSHIPPED[0][-1]) if UNSHIPPED else (),
+     f'no shipped checkpoint for {UNSHIPPED[0]}' if UNSHIPPED else ''),
+    (('--task', 'fading', '--checkpoint', str(SHIPPED['navigation1'])),
      'was trained on navigation1, not fading1'),
 ])
 def test_the_demo_refuses_a_task_it_has_no_policy_for(options, message, capsys):
+    if not options:
+        pytest.skip('every task has a shipped checkpoint')
     assert main(list(options)) == 2
     assert message in capsys.readouterr().err

@@ -38,14 +38,29 @@ from reff_reward.scan_set_reward import ScanSetSettings
 from reff_ros import qos
 from reff_ros.step_record import read_record
 
-SHIPPED_CHECKPOINTS = {
+TASK_NAMES = [f'{t}{level}' for t in ('navigation', 'building', 'fading') for level in (0, 1, 2)]
+"""The nine tasks, by name."""
+NINE_TASK_RUNS = Path('results/nine_2M/runs')
+"""The nine-task grid's runs: each task's seed-1 reff run is the checkpoint the demo ships."""
+PILOT_CHECKPOINTS = {
     'navigation1': Path('results/pilot_2M/runs/navigation1__reff__1/final.pt'),
     'fading1': Path('results/pilot_2M/runs/fading1__reff__1/final.pt'),
 }
-"""The reff checkpoint the demo runs for each task, relative to the repository root (where
-``make demo`` runs it; elsewhere give --checkpoint): seed 1 of
-the pilot grid (the paper's setting, 2M steps; its metrics.csv beside it, its config
-inside). Tasks without one need --checkpoint."""
+"""Seed 1 of the pilot grid (the paper's setting, 2M steps), shipped until the nine-task
+grid's run of the task is committed."""
+
+
+def shipped_checkpoint(name: str, root: Path = Path('.')) -> Path | None:
+    """Return the reff checkpoint the demo runs for task ``name``, or None if none is shipped.
+
+    Relative to the repository root ``root`` (where ``make demo`` runs; elsewhere give
+    --checkpoint): the nine-task grid's seed-1 reff run of the task once it is committed
+    (its metrics.csv beside it, its config inside), else the pilot's.
+    """
+    for path in (NINE_TASK_RUNS / f'{name}__reff__1' / 'final.pt', PILOT_CHECKPOINTS.get(name)):
+        if path is not None and (root / path).is_file():
+            return path
+    return None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=0, help="the simulator's first seed")
     parser.add_argument('--checkpoint', type=Path, default=None,
                         help='policy checkpoint, whose task must be --task/--level (default: '
-                             "the task's shipped one, " + ', '.join(SHIPPED_CHECKPOINTS) + ')')
+                             "the task's shipped one: the nine-task grid's seed-1 reff run, "
+                             'else the pilot grid\'s)')
     parser.add_argument('--bag', type=Path, default=None,
                         help='bag folder to record (default bags/demo_<task><level>; '
                              'a previous demo bag there is replaced)')
@@ -205,11 +221,12 @@ def run_demo(args: argparse.Namespace) -> int:
     name = f'{args.task}{args.level}'
     bag = args.bag or Path('bags') / f'demo_{name}'
     output = args.output or Path('reports') / f'demo_{name}'
-    if args.checkpoint is None and name not in SHIPPED_CHECKPOINTS:
+    args.checkpoint = args.checkpoint or shipped_checkpoint(name)
+    if args.checkpoint is None:
+        shipped = [t for t in TASK_NAMES if shipped_checkpoint(t) is not None]
         print(f'reff_demo: no shipped checkpoint for {name} (there are for '
-              f'{", ".join(SHIPPED_CHECKPOINTS)}); give one with --checkpoint', file=sys.stderr)
+              f'{", ".join(shipped) or "none"}); give one with --checkpoint', file=sys.stderr)
         return 2
-    args.checkpoint = args.checkpoint or SHIPPED_CHECKPOINTS[name]
     if not args.checkpoint.is_file():
         print(f'reff_demo: no checkpoint at {args.checkpoint}', file=sys.stderr)
         return 2
