@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--checkpoint', type=Path, default=None,
                         help='policy checkpoint, whose task must be --task/--level (default: '
                              "the task's shipped one: the nine-task grid's seed-1 reff run, "
-                             'else the pilot grid\'s)')
+                             "else the pilot grid's)")
     parser.add_argument('--bag', type=Path, default=None,
                         help='bag folder to record (default bags/demo_<task><level>; '
                              'a previous demo bag there is replaced)')
