@@ -68,6 +68,26 @@ def test_reff_trains_on_it_with_our_reward_core(tmp_path):
     assert stored['episodes'] == 2 and len(stored['records']['timesteps']) == 2
 
 
+@needs_upstream
+def test_a_policy_of_our_navigation2_runs_on_upstreams_button2_with_its_records_elsewhere(
+        tmp_path):
+    import torch
+    from reff_policy.actor_critic import ActorCritic
+    from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+
+    torch.manual_seed(0)
+    layout = ObservationLayout.of_task('navigation2', ('buttons', 'goal', 'hazards',
+                                                      'gremlins'), 32)
+    checkpoint = tmp_path / 'final.pt'
+    save_checkpoint(checkpoint, ActorCritic(layout.size), layout, {})
+    records = tmp_path / 'zero_shot' / 'button2.json.gz'
+    assert main([str(checkpoint), '--episodes', '1', '--env-id', 'SafetyPointButton2-v0',
+                 '--records', str(records)]) == 0
+    with gzip.open(records, 'rt') as stream:
+        assert json.load(stream)['episodes'] == 1
+    assert not (tmp_path / 'evaluation_1.json.gz').exists()
+
+
 def test_an_evaluation_is_kept_beside_its_checkpoint_as_the_grid_keeps_its_own(tmp_path):
     checkpoint = tmp_path / 'final.pt'
     checkpoint.write_bytes(b'weights')

@@ -35,7 +35,8 @@ from reff_sim.contract import SENSOR_SIZE
 
 PYTHON_VARIABLE = 'REFF_SAFETY_GYM_PYTHON'
 WORKER = Path(__file__).with_name('safety_gym_worker.py')
-CATEGORIES = {'SafetyPointButton1-v0': ('buttons', 'goal', 'hazards', 'gremlins')}
+CATEGORIES = {'SafetyPointButton1-v0': ('buttons', 'goal', 'hazards', 'gremlins'),
+              'SafetyPointButton2-v0': ('buttons', 'goal', 'hazards', 'gremlins')}
 """Upstream's LiDAR categories, in the order of its observation (checked at reset)."""
 MAX_DIST = 3.0
 """Upstream's pseudo-LiDAR range (m)."""
@@ -155,9 +156,12 @@ def summary(records: dict[str, list]) -> dict[str, float]:
             'cost_mean': float(np.mean(records['cost']))}
 
 
-def write_evaluation(checkpoint: Path, episodes: int, records: dict[str, list]) -> Path:
-    """Write the records beside the checkpoint as ``reff_benchmark`` caches its evaluations."""
-    path = Path(checkpoint).with_name(f'evaluation_{episodes}.json.gz')
+def write_evaluation(checkpoint: Path, episodes: int, records: dict[str, list],
+                     path: Path | None = None) -> Path:
+    """Write the records as ``reff_benchmark`` caches its evaluations: beside the checkpoint
+    (``evaluation_<episodes>.json.gz``) unless ``path`` is given."""
+    path = Path(path or Path(checkpoint).with_name(f'evaluation_{episodes}.json.gz'))
+    path.parent.mkdir(parents=True, exist_ok=True)
     digest = hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest()
     # mtime=0: the same records give the same bytes.
     with gzip.GzipFile(path, 'wb', mtime=0) as stream:
@@ -167,19 +171,23 @@ def write_evaluation(checkpoint: Path, episodes: int, records: dict[str, list]) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Evaluate a checkpoint trained on a Safety-Gymnasium id; print its figures as JSON.
+    """Evaluate a checkpoint on a Safety-Gymnasium id; print its figures as JSON.
 
     The per-episode records go beside the checkpoint (``evaluation_<episodes>.json.gz``,
-    the file ``reff_benchmark`` keeps for each run).
+    the file ``reff_benchmark`` keeps for each run) or to ``--records``: give it for a
+    policy trained on our tasks, evaluated on upstream's as it is (same observation
+    layout), lest its own task's evaluation be replaced.
     """
     parser = argparse.ArgumentParser(prog='python -m reff_policy.safety_gym',
                                      description=main.__doc__)
     parser.add_argument('checkpoint', type=Path)
     parser.add_argument('--episodes', type=int, default=200)
     parser.add_argument('--env-id', default='SafetyPointButton1-v0', choices=list(CATEGORIES))
+    parser.add_argument('--records', type=Path, default=None,
+                        help='where the per-episode records go (default: beside the checkpoint)')
     args = parser.parse_args(argv)
     records = evaluate(args.checkpoint, args.episodes, args.env_id)
-    write_evaluation(args.checkpoint, args.episodes, records)
+    write_evaluation(args.checkpoint, args.episodes, records, args.records)
     print(json.dumps(summary(records)))
     return 0
 
