@@ -76,8 +76,8 @@ def test_a_policy_of_our_navigation2_runs_on_upstreams_button2_with_its_records_
     from reff_policy.checkpoint import ObservationLayout, save_checkpoint
 
     torch.manual_seed(0)
-    layout = ObservationLayout.of_task('navigation2', ('buttons', 'goal', 'hazards',
-                                                      'gremlins'), 32)
+    categories = ('buttons', 'goal', 'hazards', 'gremlins')
+    layout = ObservationLayout.of_task('navigation2', categories, 32)
     checkpoint = tmp_path / 'final.pt'
     save_checkpoint(checkpoint, ActorCritic(layout.size), layout, {})
     records = tmp_path / 'zero_shot' / 'button2.json.gz'

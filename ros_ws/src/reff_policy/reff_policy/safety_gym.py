@@ -158,8 +158,10 @@ def summary(records: dict[str, list]) -> dict[str, float]:
 
 def write_evaluation(checkpoint: Path, episodes: int, records: dict[str, list],
                      path: Path | None = None) -> Path:
-    """Write the records as ``reff_benchmark`` caches its evaluations: beside the checkpoint
-    (``evaluation_<episodes>.json.gz``) unless ``path`` is given."""
+    """Write the records as ``reff_benchmark`` caches its evaluations.
+
+    Beside the checkpoint (``evaluation_<episodes>.json.gz``) unless ``path`` is given.
+    """
     path = Path(path or Path(checkpoint).with_name(f'evaluation_{episodes}.json.gz'))
     path.parent.mkdir(parents=True, exist_ok=True)
     digest = hashlib.sha256(Path(checkpoint).read_bytes()).hexdigest()
