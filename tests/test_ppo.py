@@ -203,6 +203,18 @@ def test_evaluation_protocol_on_a_short_run(tmp_path):
     assert written['reff']['timesteps_median'] == 1000.0  # main's 1000-step limit
     assert (output / 'success.png').stat().st_size > 1000
     assert '| reff | 1 | 2 | 0.0 | 1000 (1000; 1000) |' in (output / 'evaluation.md').read_text()
+    assert written['reff']['actions'] == 'mean'
+    # Sampled actions: noise seeded per episode, so how many envs run side by side does not
+    # change an episode (up to the last bits a batch of 1 or 3 rounds differently in the
+    # network); and they are not the mean's episodes.
+    sampled = [evaluate_checkpoint(checkpoint, episodes=3, parallel=parallel, max_steps=60,
+                                   actions='sampled') for parallel in (1, 3)]
+    assert sampled[0]['normalised_reward'] == pytest.approx(sampled[1]['normalised_reward'],
+                                                            rel=1e-3)
+    assert sampled[0]['normalised_reward'] != pytest.approx(records['normalised_reward'],
+                                                            rel=0.05)
+    with pytest.raises(ValueError, match='mean'):
+        evaluate_checkpoint(checkpoint, episodes=1, actions='greedy')
 
 
 def test_summarise_gives_the_protocols_figures_exactly():

@@ -2,8 +2,9 @@
 reff_evaluate: the evaluation protocol of section 5 over trained checkpoints.
 
 For each checkpoint (one per training seed): ``--episodes`` new episodes (200 by
-default, seeded apart from training) with the deterministic mean action. Per
-method, over all its checkpoints:
+default, seeded apart from training) with the deterministic mean action (``--actions
+sampled`` draws from the policy's Gaussian instead, as training does, with noise seeded per
+episode: the paper does not say which it used). Per method, over all its checkpoints:
 
 * success rate (%);
 * timesteps to the goal: median with 25th/75th percentiles, failures counted
@@ -59,13 +60,23 @@ def make_task_env(task: str, level: int, max_steps: int, fade_mode: str,
                           robot_model=robot_model, layout_mode=layout_mode, **options)
 
 
+ACTIONS = ('mean', 'sampled')
+"""How evaluation picks actions: the Gaussian's mean, or a draw from it clipped to [-1, 1]."""
+
+
 def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
-                        max_steps: int = 1000) -> dict[str, list]:
-    """Run ``episodes`` deterministic episodes; return per-episode and per-step records.
+                        max_steps: int = 1000, actions: str = 'mean') -> dict[str, list]:
+    """Run ``episodes`` episodes; return per-episode and per-step records.
+
+    ``actions`` 'mean' (the default) is deterministic; 'sampled' draws each action from the
+    policy's Gaussian with a generator seeded by the episode's seed, so that the records do
+    not depend on ``parallel``.
 
     Uses one torch thread (the small policy gains nothing from more, and on a
     busy 2-core machine two threads made each forward pass ~50x slower).
     """
+    if actions not in ACTIONS:
+        raise ValueError(f'actions must be one of {ACTIONS}, got {actions!r}')
     torch.set_num_threads(1)
     model, layout, extra = load_checkpoint(path)
     task, level = layout.task, layout.level
@@ -83,6 +94,7 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     def start(env: gymnasium.Env, entry: dict) -> None:
         nonlocal next_episode
         entry['obs'], info = env.reset(seed=EVALUATION_SEED + next_episode)
+        entry['noise'] = torch.Generator().manual_seed(EVALUATION_SEED + next_episode)
         next_episode += 1
         entry.update(dense=[], seen=[], distance=info['goal_distance'], negative_closer=0)
         # Each episode's own r_int tracker (Table 4's count); its graphs give the V pairs too.
@@ -97,14 +109,19 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
         live = [k for k, s in enumerate(state) if s['live']]
         batch = torch.as_tensor(np.stack([state[k]['obs'] for k in live]))
         with torch.no_grad():
-            _, values = model(batch)
-            actions = model.act_deterministic(batch).numpy()
+            distribution, values = model(batch)
+            if actions == 'mean':
+                chosen = model.act_deterministic(batch).numpy()
+            else:
+                size = distribution.mean.shape[-1]
+                noise = torch.stack([torch.randn(size, generator=state[k]['noise']) for k in live])
+                chosen = (distribution.mean + distribution.stddev * noise).clamp(-1.0, 1.0).numpy()
         for index, k in enumerate(live):
             resistance, visible = state[k]['graph']
             if visible:
                 records['value'].append(float(values[index]))
                 records['resistance'].append(resistance)
-            observation, _, terminated, truncated, info = envs[k].step(actions[index])
+            observation, _, terminated, truncated, info = envs[k].step(chosen[index])
             entry = state[k]
             entry['dense'].append(info['dense_reward'])
             entry['seen'].append(info['goal_visible'])
@@ -313,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--run', action='append', required=True, metavar='METHOD=CHECKPOINT',
                         help='a checkpoint of a method (repeat for each seed and method)')
     parser.add_argument('--episodes', type=int, default=200, help='episodes per checkpoint')
+    parser.add_argument('--actions', choices=ACTIONS, default='mean',
+                        help="'mean' (deterministic) or 'sampled' from the policy's Gaussian")
     parser.add_argument('--output', type=Path, default=Path('results'))
     args = parser.parse_args(argv)
     groups: dict[str, list[Path]] = {}
@@ -329,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         plateaus = []
         settings = []
         for path in paths:
-            records = evaluate_checkpoint(path, args.episodes)
+            records = evaluate_checkpoint(path, args.episodes, actions=args.actions)
             for key, values in records.items():
                 merged.setdefault(key, []).extend(values)
             plateaus.append(loss_plateau(path.parent / 'metrics.csv'))
@@ -343,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
         randoms = [share for key in dict.fromkeys(settings) for share in random_of[key]]
         raw[method] = merged
         results[method] = dict(summarise(merged, randoms), checkpoints=len(paths),
-                               loss_plateau=list(plateaus))
+                               actions=args.actions, loss_plateau=list(plateaus))
         print(f'{method}: {results[method]}', flush=True)
     (args.output / 'evaluation.json').write_text(json.dumps(results, indent=2))
     (args.output / 'evaluation.md').write_text(markdown_table(results))
