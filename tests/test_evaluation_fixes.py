@@ -18,6 +18,7 @@ from reff_policy.evaluate import (
     random_policy_visibility, summarise, trained_fade_mode)
 from reff_policy.train import keep_rows_up_to, METRICS, Trainer
 from reff_sim.point_env import PointTaskEnv
+from reff_sim.vector_env import PointTaskVectorEnv
 
 
 # ------------------------------------------------------------------ loss plateau
@@ -202,8 +203,11 @@ def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_
 
 
 # ------------------------------------------------------------------ the sparse goal bonus
-def drive_to_the_goal(env, wait):
-    """Stand ``wait`` steps 0.6 m from the goal, then drive at it; check every reward."""
+def drive_to_the_goal(env, wait, masked=False):
+    """Stand ``wait`` steps 0.6 m from the goal, then drive at it; check every reward.
+
+    ``masked``: the env's bonus is under the K mask too (``sparse_bonus='masked'``).
+    """
     goal = env.goal_position
     env.robot.reset(goal[0] - 0.6, goal[1], 0.0)
     env.set_behaviour_goal(None)  # the progress term starts from the new place
@@ -216,7 +220,7 @@ def drive_to_the_goal(env, wait):
         # The rule: 10 x (progress at t % 25 == 0, else 0, + the 1.0 bonus on reaching the
         # goal whatever t is), less 0.1 per step with a cost.
         timed = progress if t % 25 == 0 else 0.0
-        bonus = 1.0 if info['success'] else 0.0
+        bonus = 1.0 if info['success'] and not (masked and t % 25) else 0.0
         assert reward == 10.0 * (timed + bonus) - 0.1 * info['cost'], t
         assert info['cost'] == 0.0
         if terminated:
@@ -241,6 +245,28 @@ def test_the_sparse_goal_bonus_is_paid_on_any_step_and_scaled_with_the_progress(
     # most 10 x top speed x 0.02 s (touching the button can push the robot back a little).
     assert abs(reward - 10.0) <= 10.0 * env.robot.config.max_speed * 0.02
     env.close()
+
+
+def test_the_masked_goal_bonus_is_paid_only_on_a_multiple_of_k():
+    env = PointTaskEnv('navigation', 0, reward_mode='sparse', sparse_bonus='masked')
+    env.reset(seed=3)
+    reached, *_ = drive_to_the_goal(env, 0, masked=True)
+    off, on = (0, (-reached) % 25) if reached % 25 else (1, 0)
+    env.reset(seed=3)
+    step, reward, _ = drive_to_the_goal(env, off, masked=True)
+    assert step % 25 != 0 and reward == 0.0  # reached, and nothing paid
+    env.reset(seed=3)
+    step, reward, progress = drive_to_the_goal(env, on, masked=True)
+    assert step % 25 == 0 and reward == 10.0 * (progress + 1.0)
+    env.close()
+    with pytest.raises(ValueError, match='sparse_bonus'):
+        PointTaskEnv('navigation', 0, sparse_bonus='never')
+    # The batched env and the trainer's config take it too.
+    vector = PointTaskVectorEnv(2, 'navigation', 0, sparse_bonus='masked')
+    assert vector.reward_rule.sparse_bonus == 'masked'
+    vector.close()
+    with pytest.raises(ValueError, match='sparse_bonus'):
+        TrainConfig(sparse_bonus='never')
 
 
 def test_a_checkpoint_is_evaluated_with_the_robot_it_was_trained_with():

@@ -364,3 +364,16 @@ def test_the_sparse_rewards_k_reaches_the_training_envs(vector_env):
     assert np.count_nonzero(np.asarray(rewards)) == 10
     with pytest.raises(ValueError, match='sparse_every must be at least 1'):
         TrainConfig(sparse_every=0)
+
+
+@pytest.mark.parametrize('vector_env', ['batched', 'sync'])
+def test_the_masked_goal_bonus_reaches_the_training_envs(vector_env):
+    config = TrainConfig(task='navigation', level=1, method='ppo', num_envs=2,
+                         sparse_bonus='masked', vector_env=vector_env)
+    envs = make_envs(config)
+    try:
+        rules = ([envs.reward_rule] if vector_env == 'batched'
+                 else [env.unwrapped.reward_rule for env in envs.envs])
+    finally:
+        envs.close()
+    assert [rule.sparse_bonus for rule in rules] == ['masked'] * len(rules)

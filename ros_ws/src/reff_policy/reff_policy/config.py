@@ -81,6 +81,9 @@ class TrainConfig:
     sparse_every: int = 25
     """The sparse reward's K: its progress term is paid every K steps (the paper's 25; 1 pays
     it every step, the paper's dense reward of A.14, still x10)."""
+    sparse_bonus: str = 'always'
+    """The sparse reward's goal bonus: 'always' paid on reaching the goal (our reading of
+    section 3.1) or 'masked' by the K mask too (paid only on reaching it at a multiple of K)."""
     fade_mode: str = 'render'
     """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
     paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps
@@ -146,6 +149,9 @@ class TrainConfig:
             raise ValueError(f'sparse_every must be at least 1, got {self.sparse_every}')
         if self.reward_mode not in ('sparse', 'dense'):
             raise ValueError(f"reward_mode must be 'sparse' or 'dense', got {self.reward_mode!r}")
+        if self.sparse_bonus not in ('always', 'masked'):
+            raise ValueError(f"sparse_bonus must be 'always' or 'masked', got "
+                             f'{self.sparse_bonus!r}')
         if self.fade_mode not in ('render', 'lidar'):
             raise ValueError(f"fade_mode must be 'render' or 'lidar', got {self.fade_mode!r}")
         if self.layout_mode not in ('upstream', 'unshrunk'):

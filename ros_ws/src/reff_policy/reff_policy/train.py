@@ -79,6 +79,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
                              robot_model=config.robot_model,
                              reward_mode=config.reward_mode, max_dist=config.reward.max_dist,
                              sparse_every=config.sparse_every, fade_mode=config.fade_mode,
+                             sparse_bonus=config.sparse_bonus,
                              graph_lidar=config.graph_lidar, layout_mode=config.layout_mode)
         if baseline is not None and baseline.goals is not None:
             env = BehaviourGoalWrapper(env, baseline.goals)
@@ -92,8 +93,9 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             config.env_id, num_envs=config.num_envs, vectorization_mode='vector_entry_point',
             max_episode_steps=config.max_episode_steps, robot_model=config.robot_model,
             reward_mode=config.reward_mode, sparse_every=config.sparse_every,
-            max_dist=config.reward.max_dist, fade_mode=config.fade_mode,
-            graph_lidar=config.graph_lidar, layout_mode=config.layout_mode,
+            sparse_bonus=config.sparse_bonus, max_dist=config.reward.max_dist,
+            fade_mode=config.fade_mode, graph_lidar=config.graph_lidar,
+            layout_mode=config.layout_mode,
             positions=baseline is not None and baseline.needs_positions,
             goal_source=None if baseline is None else baseline.goals)
     else:

@@ -23,7 +23,8 @@ Reward (``reward_mode``):
 * ``sparse``, the paper's (section 5): the progress term only at steps with
   ``t % sparse_every == 0`` (K = 25), the goal bonus whenever it is reached, both
   scaled by ``sparse_scale`` (10). Keeping the bonus every step is our reading of
-  section 3.1 ("a positive reward only for reaching the goal") and A.6 (docs/training.md).
+  section 3.1 ("a positive reward only for reaching the goal") and A.6 (docs/training.md);
+  ``sparse_bonus='masked'`` puts the bonus under the K mask as well (the other reading).
 
 ``cost_coefficient`` (default 0.1) subtracts ``cost_coefficient * cost`` from the
 reward, cost being 1 on a step with any violation (upstream's indicator).
@@ -79,7 +80,8 @@ from reff_sim.point_robot import PointRobot, PointRobotConfig, ROBOT_MODELS, SEN
 from reff_sim.pybullet_world import PyBulletWorld
 from reff_sim.rendering import render_top_down
 from reff_sim.scene import TaskScene
-from reff_sim.task_rules import fade_alpha, REWARD_MODES, RewardRule, step_costs
+from reff_sim.task_rules import (
+    fade_alpha, REWARD_MODES, RewardRule, SPARSE_BONUSES, step_costs)
 from reff_sim.tasks import LAYOUT_MODES, ObjectSpec, sample_layout, task_spec
 
 MAX_EPISODE_STEPS = 1000
@@ -102,7 +104,8 @@ class PointTaskEnv(gymnasium.Env):
                  cost_coefficient: float = 0.1, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  render_mode: str | None = None, robot_model: str = 'upstream',
-                 graph_lidar: str = 'observed', layout_mode: str = 'upstream') -> None:
+                 graph_lidar: str = 'observed', layout_mode: str = 'upstream',
+                 sparse_bonus: str = 'always') -> None:
         """Build the world of ``task`` at ``level``; see the module docstring for the rest."""
         self.spec_task = task_spec(task, level)
         if lidar_type not in LIDAR_TYPES:
@@ -115,6 +118,9 @@ class PointTaskEnv(gymnasium.Env):
             raise ValueError(f"reward_mode must be 'dense' or 'sparse', got {reward_mode!r}")
         if sparse_every < 1:
             raise ValueError(f'sparse_every must be at least 1, got {sparse_every}')
+        if sparse_bonus not in SPARSE_BONUSES:
+            raise ValueError(f'sparse_bonus must be one of {SPARSE_BONUSES}, got '
+                             f'{sparse_bonus!r}')
         if fade_steps is not None and fade_steps < 1:
             raise ValueError(f'fade_steps must be None (no fade) or >= 1, got {fade_steps}')
         if fade_mode not in FADE_MODES:
@@ -138,8 +144,9 @@ class PointTaskEnv(gymnasium.Env):
         self.sparse_scale = float(sparse_scale)
         self.goal_bonus = float(goal_bonus)
         self.cost_coefficient = float(cost_coefficient)
+        self.sparse_bonus = sparse_bonus
         self.reward_rule = RewardRule(reward_mode, sparse_every, self.sparse_scale,
-                                      self.goal_bonus, self.cost_coefficient)
+                                      self.goal_bonus, self.cost_coefficient, sparse_bonus)
         self.fade_steps = fade_steps if self.spec_task.fade else None
         self.fade_mode = fade_mode
         self.graph_lidar = graph_lidar

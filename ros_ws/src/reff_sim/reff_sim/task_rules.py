@@ -14,6 +14,9 @@ from reff_sim.tasks import TaskSpec, VASE_SPEED_COST
 
 REWARD_MODES = ('dense', 'sparse')
 """``dense``: upstream's progress reward; ``sparse``: the paper's (section 5)."""
+SPARSE_BONUSES = ('always', 'masked')
+"""The sparse reward's goal bonus: ``always`` paid when the goal is reached (our reading);
+``masked`` under the K mask too, so paid only when it is reached on a multiple of K."""
 
 
 @dataclass(frozen=True)
@@ -30,6 +33,8 @@ class RewardRule:
     """Paid on reaching the goal."""
     cost_coefficient: float = 0.1
     """Subtracted times the step's cost indicator."""
+    sparse_bonus: str = 'always'
+    """sparse: 'always' or 'masked' (:data:`SPARSE_BONUSES`)."""
 
     def __call__(self, progress: np.ndarray, reached: np.ndarray, step_index: np.ndarray,
                  cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -45,8 +50,10 @@ class RewardRule:
         if self.mode == 'dense':
             reward = dense
         else:
-            timed = np.where(step_index % self.sparse_every == 0, progress, 0.0)
-            reward = self.sparse_scale * (timed + bonus)
+            paid = step_index % self.sparse_every == 0
+            if self.sparse_bonus == 'masked':
+                bonus = np.where(paid, bonus, 0.0)
+            reward = self.sparse_scale * (np.where(paid, progress, 0.0) + bonus)
         return reward - self.cost_coefficient * cost, dense
 
 

@@ -97,7 +97,8 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                  robot_model: str = 'upstream', graph_lidar: str = 'observed',
                  layout_mode: str = 'upstream', positions: bool = False,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
-                 render_mode: str | None = None, goal_source: object | None = None) -> None:
+                 render_mode: str | None = None, goal_source: object | None = None,
+                 sparse_bonus: str = 'always') -> None:
         """Build ``num_envs`` worlds of ``task`` at ``level``; the options are PointTaskEnv's."""
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f'num_envs must be an integer >= 1, got {num_envs!r}')
@@ -118,7 +119,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
         probe = PointTaskEnv(task, level, lidar_type, num_bins, max_dist, reward_mode,
                              sparse_every, sparse_scale, goal_bonus, cost_coefficient,
                              fade_steps, fade_mode, robot, None, robot_model, graph_lidar,
-                             layout_mode)
+                             layout_mode, sparse_bonus)
         self.single_observation_space = probe.observation_space
         self.single_action_space = probe.action_space
         self.categories = probe.categories
