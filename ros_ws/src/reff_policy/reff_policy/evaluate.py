@@ -2,9 +2,10 @@
 reff_evaluate: the evaluation protocol of section 5 over trained checkpoints.
 
 For each checkpoint (one per training seed): ``--episodes`` new episodes (200 by
-default, seeded apart from training) with the deterministic mean action (``--actions
-sampled`` draws from the policy's Gaussian instead, as training does, with noise seeded per
-episode: the paper does not say which it used). Per method, over all its checkpoints:
+default, seeded apart from training) with the deterministic mean action, as the paper's
+A.5.2 does (``--actions sampled`` draws from the policy's Gaussian instead, as training does,
+with noise seeded per episode, to measure how much that choice matters). Per method, over all
+its checkpoints:
 
 * success rate (%);
 * timesteps to the goal: median with 25th/75th percentiles, failures counted
