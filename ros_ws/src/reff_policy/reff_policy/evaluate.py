@@ -110,13 +110,14 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
         live = [k for k, s in enumerate(state) if s['live']]
         batch = torch.as_tensor(np.stack([state[k]['obs'] for k in live]))
         with torch.no_grad():
+            # One forward pass gives the values and the actions (the mean is act_deterministic's).
             distribution, values = model(batch)
-            if actions == 'mean':
-                chosen = model.act_deterministic(batch).numpy()
-            else:
-                size = distribution.mean.shape[-1]
+            chosen = distribution.mean
+            if actions == 'sampled':
+                size = chosen.shape[-1]
                 noise = torch.stack([torch.randn(size, generator=state[k]['noise']) for k in live])
-                chosen = (distribution.mean + distribution.stddev * noise).clamp(-1.0, 1.0).numpy()
+                chosen = chosen + distribution.stddev * noise
+            chosen = chosen.clamp(-1.0, 1.0).numpy()
         for index, k in enumerate(live):
             resistance, visible = state[k]['graph']
             if visible:
