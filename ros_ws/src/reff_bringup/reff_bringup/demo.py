@@ -37,8 +37,9 @@ from reff_policy.checkpoint import load_checkpoint
 from reff_reward.scan_set_reward import ScanSetSettings
 from reff_ros import qos
 from reff_ros.step_record import read_record
+from reff_sim.tasks import LEVELS, TASKS
 
-TASK_NAMES = [f'{t}{level}' for t in ('navigation', 'building', 'fading') for level in (0, 1, 2)]
+TASK_NAMES = [f'{t}{level}' for t in TASKS for level in LEVELS]
 """The nine tasks, by name."""
 NINE_TASK_RUNS = Path('results/nine_2M/runs')
 """The nine-task grid's runs: each task's seed-1 reff run is the checkpoint the demo ships."""

@@ -122,10 +122,11 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
             task, method, seed = item
             command = [sys.executable, '-m', 'reff_policy.train', '--resume'] + train_arguments(
                 task, method, seed, args)
-            log = open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a')
             print(f'training {task} {method} seed {seed}', flush=True)
-            running[subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)] = (
-                item, False)
+            # The child keeps its own copy of the log's descriptor; ours closes here.
+            with open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a') as log:
+                running[subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)] = (
+                    item, False)
         time.sleep(1.0)
         for process, (item, evaluating) in list(running.items()):
             if process.poll() is None:
@@ -136,10 +137,11 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
             if not evaluating and getattr(args, 'episodes', 0):
                 task, method, seed = item
                 print(f'evaluating {task} {method} seed {seed}', flush=True)
-                log = open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a')
-                running[subprocess.Popen(
-                    [sys.executable, '-c', EVALUATE_RUN, str(run_folder(args.runs, *item)),
-                     str(args.episodes)], stdout=log, stderr=subprocess.STDOUT)] = (item, True)
+                with open(args.runs / f'log_{task}_{method}_{seed}.txt', 'a') as log:
+                    running[subprocess.Popen(
+                        [sys.executable, '-c', EVALUATE_RUN, str(run_folder(args.runs, *item)),
+                         str(args.episodes)], stdout=log, stderr=subprocess.STDOUT)] = (
+                        item, True)
 
 
 def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
