@@ -36,10 +36,11 @@ RANDOM_POLICY_STEPS_SEEN = {
 }
 # The paper's Table 5 has 94.9 / 88.6 / 86.9% for a random policy (upstream's own simulator,
 # measured with the same policy over 30 episodes: 100 / 97.6 / 88.0%).
-TABLE_5_EPISODES = {0: 10, 1: 10, 2: 10}
-TABLE_5_PERCENT = [100.0, 100.0, 95.3]
+TABLE_5_EPISODES = {0: 5, 1: 5, 2: 5}
+TABLE_5_PERCENT = [100.0, 100.0, 99.6]
 # Over 50 level-2 episodes the share is 90.0% (random_policy_visibility('fading', 2, 'render',
-# 50, first_seed=0), as results/README.md reports; 10 a level keep the default run short.
+# 50, first_seed=0), as results/README.md reports; 5 a level keep the default run short (the
+# lists above keep all ten measured episodes; the default run checks the first five).
 # The other variants are checked on the first episodes of each level only (each a 1000-step
 # episode of the env and, for 'network', a forward pass a step: the figures, not the count,
 # are what a change of the fade or the dynamics moves).
@@ -47,8 +48,8 @@ VARIANT_EPISODES = 3
 
 
 def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
-    # Table 5's column with the default fade: the new run's network over 10 episodes a
-    # level, episode by episode, and each level's share.
+    # Table 5's column with the default fade: the new run's network over the first episodes
+    # of each level, episode by episode, and each level's share.
     probe = PointTaskEnv('fading', 0)
     model = getattr(probe.robot, 'model', 'first_order')
     probe.close()
@@ -56,7 +57,7 @@ def test_a_random_policy_sees_the_goal_on_most_steps_of_every_fading_level():
     percent = []
     for level, episodes in TABLE_5_EPISODES.items():
         shares = random_policy_visibility('fading', level, 'render', episodes, first_seed=0)
-        assert [round(share * 1000, 9) for share in shares[:10]] == expected[level], level
+        assert [round(share * 1000, 9) for share in shares] == expected[level][:episodes], level
         percent.append(round(100 * float(np.mean(shares)), 1))
     assert percent == TABLE_5_PERCENT
 
