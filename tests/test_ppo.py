@@ -367,13 +367,17 @@ def test_the_sparse_rewards_k_reaches_the_training_envs(vector_env):
 
 
 @pytest.mark.parametrize('vector_env', ['batched', 'sync'])
-def test_the_masked_goal_bonus_reaches_the_training_envs(vector_env):
+def test_the_masked_goal_bonus_and_the_cost_reach_the_training_envs(vector_env):
     config = TrainConfig(task='navigation', level=1, method='ppo', num_envs=2,
-                         sparse_bonus='masked', vector_env=vector_env)
+                         sparse_bonus='masked', cost_coefficient=1.5, vector_env=vector_env)
     envs = make_envs(config)
     try:
         rules = ([envs.reward_rule] if vector_env == 'batched'
                  else [env.unwrapped.reward_rule for env in envs.envs])
     finally:
         envs.close()
-    assert [rule.sparse_bonus for rule in rules] == ['masked'] * len(rules)
+    assert [(rule.sparse_bonus, rule.cost_coefficient) for rule in rules] == [
+        ('masked', 1.5)] * len(rules)
+    assert TrainConfig().cost_coefficient == 0.1
+    with pytest.raises(ValueError, match='cost_coefficient'):
+        TrainConfig(cost_coefficient=-1.0)

@@ -84,6 +84,10 @@ class TrainConfig:
     sparse_bonus: str = 'always'
     """The sparse reward's goal bonus: 'always' paid on reaching the goal (our reading of
     section 3.1) or 'masked' by the K mask too (paid only on reaching it at a multiple of K)."""
+    cost_coefficient: float = 0.1
+    """Subtracted from r_ext on each step with a cost (upstream's 0/1 indicator: a hazard,
+    a touched gremlin, robot, vase, wrong button or scenery). The paper says r_ext carries a
+    negative cost but not its size; 0.1 is ours."""
     fade_mode: str = 'render'
     """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
     paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps
@@ -152,6 +156,8 @@ class TrainConfig:
         if self.sparse_bonus not in ('always', 'masked'):
             raise ValueError(f"sparse_bonus must be 'always' or 'masked', got "
                              f'{self.sparse_bonus!r}')
+        if not self.cost_coefficient >= 0.0:
+            raise ValueError(f'cost_coefficient must be at least 0, got {self.cost_coefficient}')
         if self.fade_mode not in ('render', 'lidar'):
             raise ValueError(f"fade_mode must be 'render' or 'lidar', got {self.fade_mode!r}")
         if self.layout_mode not in ('upstream', 'unshrunk'):

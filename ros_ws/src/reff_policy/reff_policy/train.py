@@ -80,6 +80,7 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
                              reward_mode=config.reward_mode, max_dist=config.reward.max_dist,
                              sparse_every=config.sparse_every, fade_mode=config.fade_mode,
                              sparse_bonus=config.sparse_bonus,
+                             cost_coefficient=config.cost_coefficient,
                              graph_lidar=config.graph_lidar, layout_mode=config.layout_mode)
         if baseline is not None and baseline.goals is not None:
             env = BehaviourGoalWrapper(env, baseline.goals)
@@ -93,7 +94,8 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
             config.env_id, num_envs=config.num_envs, vectorization_mode='vector_entry_point',
             max_episode_steps=config.max_episode_steps, robot_model=config.robot_model,
             reward_mode=config.reward_mode, sparse_every=config.sparse_every,
-            sparse_bonus=config.sparse_bonus, max_dist=config.reward.max_dist,
+            sparse_bonus=config.sparse_bonus, cost_coefficient=config.cost_coefficient,
+            max_dist=config.reward.max_dist,
             fade_mode=config.fade_mode, graph_lidar=config.graph_lidar,
             layout_mode=config.layout_mode,
             positions=baseline is not None and baseline.needs_positions,
