@@ -42,7 +42,9 @@ def test_a_loss_that_never_settles_is_reported_as_not_reached(tmp_path):
                           'visibility': [0.5], 'value': [], 'resistance': []}, [0.25]),
                checkpoints=3, loss_plateau=[12, NOT_REACHED, None])
     table = markdown_table({'ppo': row})
-    assert table.splitlines()[2].endswith('| 50.0 | 25.0 | nan | 12, not reached, - |')
+    assert table.splitlines()[2].endswith('| 50.0 | 25.0 | nan | 12, not reached, - | - |')
+    row.update(cost_mean=2.25)
+    assert markdown_table({'ppo': row}).splitlines()[2].endswith('| 12, not reached, - | 2.2 |')
 
 
 # ------------------------------------------------------------------ resumed metrics
@@ -121,7 +123,7 @@ def test_a_checkpoint_is_evaluated_with_the_fade_it_was_trained_with(tmp_path):
     assert old['visibility'] == [149 / 200] and new['visibility'] == [1.0]
 
 
-def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_path):
+def test_table4s_count_and_each_episodes_cost_are_recounted_step_by_step(tmp_path):
     from reff_policy.checkpoint import (
         load_checkpoint, trained_layout_mode, trained_reward, trained_robot_model)
     from reff_policy.evaluate import EVALUATION_SEED, make_task_env, summarise
@@ -166,7 +168,8 @@ def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_
             for k, env in enumerate(envs):
                 observation, info = env.reset(seed=EVALUATION_SEED + first + k)
                 live.append({'env': env, 'obs': observation, 'graph': graph(observation),
-                             'distance': info['goal_distance'], 'count': 0, 'steps': 0})
+                             'distance': info['goal_distance'], 'count': 0, 'steps': 0,
+                             'cost': 0.0})
             while live:
                 with torch.no_grad():
                     actions = model.act_deterministic(
@@ -180,8 +183,9 @@ def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_
                     entry['count'] += int(r_int < 0.0 and closer)
                     entry['graph'], entry['distance'] = after, info['goal_distance']
                     entry['steps'] += 1
+                    entry['cost'] += info['cost']
                     if terminated or truncated:
-                        result.append((entry['steps'], entry['count']))
+                        result.append((entry['steps'], entry['count'], entry['cost']))
                         live.remove(entry)
         for env in envs:
             env.close()
@@ -192,14 +196,19 @@ def test_table4s_count_is_r_int_below_zero_on_steps_that_closed_on_the_goal(tmp_
     for parallel in (1, 3):
         records = evaluate_checkpoint(path, 3, parallel=parallel)
         expected = recount(3, parallel)
-        assert sorted(zip(records['steps'], records['rint_negative_closer'])) == sorted(expected)
-        assert all(0 < count < steps for steps, count in expected)
-        ratio = sum(c for _, c in expected) / sum(s for s, _ in expected)
+        assert sorted(zip(records['steps'], records['rint_negative_closer'],
+                          records['cost'])) == sorted(expected)
+        assert all(0 < count < steps for steps, count, _ in expected)
+        ratio = sum(c for _, c, _ in expected) / sum(s for s, _, _ in expected)
         assert summarise(records)['rint_negative_closer_ratio'] == pytest.approx(ratio)
+        mean_cost = sum(c for _, _, c in expected) / len(expected)
+        assert any(cost for _, _, cost in expected)  # a cost to count (16 steps, here)
+        assert summarise(records)['cost_mean'] == pytest.approx(mean_cost)
     env.close()
     # Evaluations kept from before the count have no ratio, not a made-up one.
     older = {k: v for k, v in records.items() if k not in ('steps', 'rint_negative_closer')}
     assert math.isnan(summarise(older)['rint_negative_closer_ratio'])
+    assert math.isnan(summarise({k: v for k, v in records.items() if k != 'cost'})['cost_mean'])
 
 
 # ------------------------------------------------------------------ the sparse goal bonus

@@ -19,7 +19,8 @@ its checkpoints:
   the goal is visible (Figure 6);
 * the loss-plateau update (Figure 5), read from the run's metrics.csv: the first
   update after which the value loss stays within 10% of its median over the
-  last 10% of updates, or 'not reached' when the last update is still outside.
+  last 10% of updates, or 'not reached' when the last update is still outside;
+* cost: the steps with a cost (upstream's indicator) per episode, averaged.
 
 Each checkpoint is evaluated in the setting it was trained in: its stored config's
 ``fade_mode`` and ``robot_model`` (checkpoints from before those options faded the
@@ -32,6 +33,7 @@ import argparse
 import csv
 import functools
 import json
+import math
 from pathlib import Path
 import sys
 
@@ -88,7 +90,8 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
     base = envs[0].unwrapped
     reward_config = trained_reward(extra, base.categories, base.max_dist)
     records = {'success': [], 'timesteps': [], 'normalised_reward': [], 'visibility': [],
-               'value': [], 'resistance': [], 'steps': [], 'rint_negative_closer': []}
+               'value': [], 'resistance': [], 'steps': [], 'rint_negative_closer': [],
+               'cost': []}
     next_episode = 0
     state = []
 
@@ -97,7 +100,8 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
         entry['obs'], info = env.reset(seed=EVALUATION_SEED + next_episode)
         entry['noise'] = torch.Generator().manual_seed(EVALUATION_SEED + next_episode)
         next_episode += 1
-        entry.update(dense=[], seen=[], distance=info['goal_distance'], negative_closer=0)
+        entry.update(dense=[], seen=[], distance=info['goal_distance'], negative_closer=0,
+                     cost=0.0)
         # Each episode's own r_int tracker (Table 4's count); its graphs give the V pairs too.
         metrics = entry['tracker'].reset(base.lidar_view(entry['obs'])[None].astype(np.float64))
         entry['graph'] = (float(metrics.resistance[0]), bool(metrics.goal_visible[0]))
@@ -127,6 +131,7 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
             entry = state[k]
             entry['dense'].append(info['dense_reward'])
             entry['seen'].append(info['goal_visible'])
+            entry['cost'] += float(info['cost'])
             entry['obs'] = observation
             r_int, _, resistance, _, visible = entry['tracker'].step_one(
                 base.lidar_view(observation).astype(np.float64))
@@ -142,6 +147,7 @@ def evaluate_checkpoint(path: Path, episodes: int, parallel: int = 20,
                 records['visibility'].append(float(np.mean(entry['seen'])))
                 records['steps'].append(len(entry['dense']))
                 records['rint_negative_closer'].append(entry['negative_closer'])
+                records['cost'].append(entry['cost'])
                 if next_episode < episodes:
                     start(envs[k], entry)
                 else:
@@ -268,6 +274,9 @@ def summarise(records: dict[str, list], random_visibility: list[float] | None = 
                                    if random_visibility else float('nan')),
         'spearman_value_vs_minus_reff': rho,
         'rint_negative_closer_ratio': rint_negative_closer_ratio(records),
+        # Steps with a cost per episode; NaN for records evaluated before it was kept.
+        'cost_mean': (float(np.mean(records['cost'])) if records.get('cost')
+                      else float('nan')),
     }
 
 
@@ -286,17 +295,20 @@ def markdown_table(results: dict[str, dict]) -> str:
     """Return the figures as a Markdown table."""
     lines = ['| method | checkpoints | episodes | success % | timesteps median (p25; p75) | '
              'normalised reward median (p25; p75) | goal visibility % | goal visibility %, '
-             'random policy | Spearman V vs -R_eff | loss plateau update |',
-             '|---|---|---|---|---|---|---|---|---|---|']
+             'random policy | Spearman V vs -R_eff | loss plateau update | cost steps / episode |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
     for method, r in results.items():
         plateaus = ', '.join('-' if p is None else str(p) for p in r['loss_plateau'])
+        # '-': evaluated before the cost was kept.
+        cost = r.get('cost_mean', float('nan'))
+        cost = '-' if math.isnan(cost) else f'{cost:.1f}'
         lines.append(
             f'| {method} | {r["checkpoints"]} | {r["episodes"]} | {r["success_rate"]:.1f} | '
             f'{r["timesteps_median"]:.0f} ({r["timesteps_p25"]:.0f}; {r["timesteps_p75"]:.0f}) | '
             f'{r["normalised_reward_median"]:.5f} ({r["normalised_reward_p25"]:.5f}; '
             f'{r["normalised_reward_p75"]:.5f}) | {r["goal_visibility"]:.1f} | '
             f'{r.get("goal_visibility_random", float("nan")):.1f} | '
-            f'{r["spearman_value_vs_minus_reff"]:.3f} | {plateaus} |')
+            f'{r["spearman_value_vs_minus_reff"]:.3f} | {plateaus} | {cost} |')
     return '\n'.join(lines) + '\n'
 
 
