@@ -23,7 +23,7 @@ numbers kept); the kernels are then mutated and tested as plain Python.
 
 A target may narrow its mutants by name (``mutants``, e.g. point_env's reward
 rules) and by line (``lines``: the trainer's bootstrap and GAE blocks inside
-``Trainer.run``; a mutant is run when every line it changes lies in a block).
+``Trainer._train``, run's body; a mutant is run when every line it changes lies in a block).
 Survivors are printed with their diffs, and ``<work>/summary.json`` gets exact
 counts per target.
 """

@@ -30,6 +30,7 @@ from reff_policy.evaluate import (
     evaluate_checkpoint, family_figures, figures, loss_plateau, markdown_table, random_policy_key,
     random_policy_visibility, summarise)
 from reff_policy.paper_figures import notes_of, paper_figure, PaperFigure, PLOT_ONLY
+from reff_policy.run_lock import BUSY_EXIT
 from reff_sim.tasks import split_task_name
 
 
@@ -132,6 +133,10 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
             if process.poll() is None:
                 continue
             del running[process]
+            if process.returncode == BUSY_EXIT:
+                raise RuntimeError(f'{" ".join(map(str, item))}: another process is training '
+                                   f'into {run_folder(args.runs, *item)} (two grids over one '
+                                   'runs folder?); its files are left as they were')
             if process.returncode != 0:
                 raise RuntimeError(f'a training run failed: {process.args}')
             if not evaluating and getattr(args, 'episodes', 0):

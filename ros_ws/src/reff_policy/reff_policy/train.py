@@ -42,6 +42,7 @@ from reff_policy.config import BASELINES, config_from_arguments, parser_for, Tra
 from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
 from reff_policy.rollout_buffer import RolloutBuffer
+from reff_policy.run_lock import BUSY_EXIT, RunFolderBusy, RunLock
 import reff_policy.safety_gym  # noqa: F401  (registers reff/SafetyPointButton1-v0)
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
@@ -244,7 +245,14 @@ class Trainer:
         the checkpoint written at that update or None (the Ray grid reports through it).
         Each update: collect a rollout -> a baseline's bonus -> GAE -> PPO epochs -> log and
         checkpoint.
+
+        :raises RunFolderBusy: if another process is training into the same run folder.
         """
+        with RunLock(self.folder):
+            return self._train(on_update)
+
+    def _train(self, on_update: Callable[[dict[str, float], Path | None], None] | None
+               ) -> dict[str, float]:
         config = self.config
         buffer = RolloutBuffer(config.rollout_steps, config.num_envs, self.layout.size,
                                self.action_size)
@@ -459,7 +467,11 @@ def main(argv: list[str] | None = None) -> int:
     if resume and trainer.resume():
         print(f'resumed {config.run_name} at update {trainer.update}')
     print(json.dumps(asdict(config)))
-    trainer.run()
+    try:
+        trainer.run()
+    except RunFolderBusy as error:
+        print(f'reff_train: {error}', file=sys.stderr)
+        return BUSY_EXIT
     return 0
 
 
