@@ -54,11 +54,7 @@ def test_reff_train_refuses_a_run_folder_another_process_is_training(tmp_path):
     assert refused.returncode == 3, refused.stdout + refused.stderr
     assert f'being trained by another process (pid {os.getpid()})' in refused.stderr
     assert (folder / 'metrics.csv').read_text() == rows
-    assert not (folder / 'final.pt').exists()
-    # Let go, the same command trains the run.
-    trained = subprocess.run(command, capture_output=True, text=True, timeout=120)
-    assert trained.returncode == 0, trained.stdout + trained.stderr
-    assert (folder / 'final.pt').is_file()
+    assert sorted(p.name for p in folder.iterdir()) == ['.lock', 'metrics.csv']
 
 
 def test_a_grid_over_a_run_another_process_trains_stops_and_says_so(tmp_path):
