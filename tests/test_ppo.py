@@ -1,6 +1,7 @@
 """PPO: analytic checks of its maths, checkpoints, and a short run that repeats exactly."""
 
 import csv
+import dataclasses
 import gzip
 import hashlib
 import json
@@ -13,11 +14,12 @@ import torch
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
-from reff_policy.config import TrainConfig
+from reff_policy.config import run_differences, TrainConfig
 from reff_policy.ppo import (
     bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
     normalize, value_loss)
 from reff_policy.train import make_envs, Trainer
+from reff_reward.reward_settings import RewardSettings
 
 
 def test_gae_with_lambda_one_is_the_discounted_return_minus_value():
@@ -140,7 +142,11 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
     trainer = Trainer(tiny(tmp_path, 'reff', total_steps=256), quiet=True)
     metrics = trainer.run()
     assert metrics['intrinsic_per_step'] != 0.0
-    resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512), quiet=True)
+    # Resumed with settings other than its own, the run is refused and left as it was.
+    with pytest.raises(ValueError, match=r'reward\.alpha: 10\.0 -> 2\.5; cost_coefficient: 0\.1 -> 1\.0'):
+        Trainer(tiny(tmp_path, 'reff', total_steps=512, cost_coefficient=1.0,
+                     reward=RewardSettings(alpha=2.5)), quiet=True).resume()
+    resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512, threads=1), quiet=True)
     assert resumed.resume() and resumed.update == 2 and resumed.global_step == 256
     resumed.run()
     assert resumed.update == 4
@@ -156,6 +162,32 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
     assert sorted(logged) == [128, 256, 384, 512] == [int(r['global_step']) for r in rows]
     for row in rows:
         assert logged[int(row['global_step'])] == pytest.approx(float(row['intrinsic_per_step']))
+
+
+def test_run_differences_name_what_shapes_learning_and_only_that():
+    asked = TrainConfig(method='reff', cost_coefficient=1.0)
+    stored = json.loads(json.dumps(dataclasses.asdict(TrainConfig(
+        method='reff', output='elsewhere', threads=4, total_steps=10, tensorboard=False,
+        vector_env='sync', reward=RewardSettings(alpha=2.5)))))
+    # Keeping and computing (output, threads, budget, TensorBoard, the vector env) are no
+    # difference; the cost and alpha are.
+    assert run_differences(stored, asked) == ['reward.alpha: 2.5 -> 10.0',
+                                              'cost_coefficient: 0.1 -> 1.0']
+    # A run from before an option existed counts at the value it then had, or not at all.
+    del stored['cost_coefficient'], stored['fade_mode']
+    assert run_differences(stored, asked) == [
+        'reward.alpha: 2.5 -> 10.0', 'cost_coefficient: 0.1 -> 1.0',
+        "fade_mode: 'lidar' -> 'render'"]
+    old = {key: value for key, value in stored.items() if key != 'reward'}
+    old.update(tau=0.1, alpha=10.0)
+    assert run_differences(old, TrainConfig(method='reff', fade_mode='lidar')) == []
+    # A group counts for the methods that read it; ppo_ent's entropy is the same given or not.
+    ppo = dataclasses.asdict(TrainConfig(method='ppo_ent', reward=RewardSettings(alpha=1.0)))
+    assert run_differences(ppo, TrainConfig(method='ppo_ent', entropy_coefficient=0.01)) == []
+    assert run_differences(ppo, TrainConfig(method='ppo_ent', entropy_coefficient=0.02)) == [
+        'entropy_coefficient: 0.01 -> 0.02']
+    assert run_differences(ppo, TrainConfig(method='ppo')) == ["method: 'ppo_ent' -> 'ppo'",
+                                                                'entropy_coefficient: 0.01 -> 0.0']
 
 
 def test_bad_configs():
@@ -282,9 +314,20 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path, capsys):
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'again')]) == 0
     assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
     assert 'Runtime per training iteration' in report and '| ppo | ' in report
+    # A grid asking for other settings is refused before it trains or reports anything.
+    capsys.readouterr()
+    assert main(['--tasks', 'fading0', '--methods', 'ppo', '--seeds', '1', '2',
+                 '--total-steps', '256', '--episodes', '1',
+                 '--train-args', small + ' --cost-coefficient 1',
+                 '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'other')]) == 2
+    refusal = capsys.readouterr().err
+    assert 'fading0__ppo__1: cost_coefficient: 0.1 -> 1.0' in refusal
+    assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
+    assert not (tmp_path / 'runs' / 'fading0__ppo__2').exists()
+    assert not (tmp_path / 'other' / 'report.md').exists()
     # --no-train reports what has finished and names what is missing, training nothing.
     assert main(['--tasks', 'fading0', '--methods', 'ppo', 'reff', '--seeds', '1', '2',
-                 '--total-steps', '256', '--episodes', '1', '--no-train',
+                 '--total-steps', '256', '--episodes', '1', '--no-train', '--train-args', small,
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'partial')]) == 0
     partial = (tmp_path / 'partial' / 'report.md').read_text()
     assert 'fading0 ppo seed 2, fading0 reff seed 2' in partial

@@ -3,7 +3,7 @@ reff_benchmark: train a grid of tasks x methods x seeds, evaluate it, write one 
 
 Each run is ``reff_train`` with the given budget (a run whose ``final.pt`` already
 exists in ``--runs`` with the same budget is reused, so an interrupted grid
-continues); up to ``--jobs`` runs train at once, each in its own process with one
+continues; one trained with other settings stops the grid before anything trains); up to ``--jobs`` runs train at once, each in its own process with one
 torch thread, or with ``--backend ray`` as Ray Tune trials (:mod:`reff_policy.ray_grid`).
 Each task is then evaluated by ``reff_evaluate``'s protocol and the report
 ``<output>/report.md`` gathers the tables and figures: learning curves (training success
@@ -25,7 +25,9 @@ import warnings
 
 import numpy as np
 
-from reff_policy.config import METHODS
+from reff_policy.checkpoint import load_checkpoint
+from reff_policy.config import (
+    config_from_arguments, METHODS, parser_for, run_differences, TrainConfig)
 from reff_policy.evaluate import (
     evaluate_checkpoint, family_figures, figures, loss_plateau, markdown_table, random_policy_key,
     random_policy_visibility, summarise)
@@ -55,6 +57,34 @@ def train_arguments(task: str, method: str, seed: int, args: argparse.Namespace)
     return ['--task', family, '--level', str(level), '--method', method, '--seed', str(seed),
             '--total-steps', str(args.total_steps), '--output', str(args.runs.resolve())
             ] + args.train_args.split() + method_options(args).get(method, [])
+
+
+def requested_config(task: str, method: str, seed: int, args: argparse.Namespace
+                     ) -> TrainConfig:
+    """Return the config reff_train would train one run of the grid with."""
+    options = parser_for(TrainConfig, '').parse_args(train_arguments(task, method, seed, args))
+    return config_from_arguments(TrainConfig, vars(options))
+
+
+def settings_differences(grid: list[tuple[str, str, int]], args: argparse.Namespace
+                         ) -> list[str]:
+    """Return a line per run in ``--runs`` (finished or resumable) trained otherwise.
+
+    A grid that reused such a run would report it under settings it did not train with,
+    and one that resumed it would mix two settings in one run.
+    """
+    lines = []
+    for item in grid:
+        folder = run_folder(args.runs, *item)
+        kept = [folder / name for name in ('final.pt', 'checkpoint.pt')
+                if (folder / name).is_file()]
+        if not kept:
+            continue
+        stored = json.loads(load_checkpoint(kept[0])[2].get('config') or '{}')
+        differences = run_differences(stored, requested_config(*item, args))
+        if differences:
+            lines.append(f'{folder}: {"; ".join(differences)}')
+    return lines
 
 
 def tuned_method_args(best: Path, methods: list[str]) -> list[str]:
@@ -512,6 +542,15 @@ def main(argv: list[str] | None = None) -> int:
     args.runs.mkdir(parents=True, exist_ok=True)
     args.output.mkdir(parents=True, exist_ok=True)
     grid = [(t, m, s) for t in args.tasks for m in args.methods for s in args.seeds]
+    try:
+        differing = settings_differences(grid, args)
+    except (SystemExit, ValueError) as error:
+        parser.error(f'--train-args or --method-args: {error}')
+    if differing:
+        print('reff_benchmark: runs in ' + str(args.runs) + ' were trained with other settings '
+              '(stored -> asked); give this grid another --runs, or ask for theirs:\n  '
+              + '\n  '.join(differing), file=sys.stderr)
+        return 2
     if not args.no_train:
         train_grid(grid, args)
     missing = [item for item in grid

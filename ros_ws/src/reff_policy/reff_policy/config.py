@@ -14,7 +14,7 @@ the two.
 
 import argparse
 import ast
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 import functools
 import inspect
 import textwrap
@@ -186,6 +186,54 @@ class TrainConfig:
         """Return the run's name: task__method__seed."""
         task = self.gym_env.replace('/', '_') or f'{self.task}{self.level}'
         return f'{task}__{self.method}__{self.seed}'
+
+
+KEEPING_FIELDS = ('total_steps', 'output', 'threads', 'checkpoint_every', 'tensorboard',
+                  'vector_env', 'extra')
+"""Fields that say how a run is kept or computed, not what it learns (the budget is checked
+on its own: a longer finished run serves a shorter request)."""
+GROUP_METHODS = {'reward': ('reff',), 'srl': ('srl_std', 'srl_diff'), 'ngu': ('ngu',),
+                 'aim': ('aim',), 'mega': ('mega', 'gcpo'), 'gcpo': ('gcpo',)}
+"""The methods whose training reads each group of settings."""
+LEGACY_VALUES = {'cost_coefficient': 0.1, 'sparse_bonus': 'always', 'fade_mode': 'lidar',
+                 'layout_mode': 'unshrunk', 'robot_model': 'first_order',
+                 'graph_lidar': 'observed', 'join_representatives': True}
+"""What runs stored before a field existed trained with (checkpoint.py reads them alike)."""
+
+
+def _flat(settings: dict, method: str) -> dict[str, object]:
+    """Return the settings that shape ``method``'s training, groups as ``group.name``."""
+    flat: dict[str, object] = {}
+    for name, value in settings.items():
+        if name in KEEPING_FIELDS:
+            continue
+        if name in GROUP_METHODS:
+            if method in GROUP_METHODS[name] and isinstance(value, dict):
+                flat.update({f'{name}.{key}': item for key, item in value.items()})
+            continue
+        flat[name] = value
+    if flat.get('entropy_coefficient') is None:
+        flat['entropy_coefficient'] = 0.01 if method == 'ppo_ent' else 0.0
+    return flat
+
+
+def run_differences(stored: dict, config: TrainConfig) -> list[str]:
+    """Return ``name: stored -> requested`` where a run's stored config differs from ``config``.
+
+    ``stored`` is the JSON a checkpoint keeps (``extra['config']``). Only settings that
+    shape what is learnt count; a setting the stored run predates counts at the value it
+    then had (:data:`LEGACY_VALUES`), or not at all if that is unknown.
+    """
+    stored = dict(stored)
+    if 'reward' not in stored:
+        # Runs before RewardSettings kept tau, alpha and beta at the top level.
+        stored['reward'] = {key: stored.pop(key) for key in ('tau', 'alpha', 'beta')
+                            if key in stored}
+    stored = {**LEGACY_VALUES, **stored}
+    method = stored.get('method', config.method)
+    before, wanted = _flat(stored, method), _flat(asdict(config), config.method)
+    return [f'{name}: {before[name]!r} -> {value!r}' for name, value in wanted.items()
+            if name in before and before[name] != value]
 
 
 @functools.cache

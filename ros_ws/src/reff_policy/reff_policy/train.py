@@ -38,7 +38,8 @@ from reff_policy.baselines import Baseline, make_baseline
 from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
 from reff_policy.baselines.transitions import TransitionRecorder
 from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
-from reff_policy.config import BASELINES, config_from_arguments, parser_for, TrainConfig
+from reff_policy.config import (
+    BASELINES, config_from_arguments, parser_for, run_differences, TrainConfig)
 from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
 from reff_policy.rollout_buffer import RolloutBuffer
@@ -227,6 +228,11 @@ class Trainer:
         if not path.is_file():
             return False
         model, _, extra = load_checkpoint(path)
+        differences = run_differences(json.loads(extra.get('config') or '{}'), self.config)
+        if differences:
+            raise ValueError(f'{self.folder} holds a run with other settings ('
+                             f'{"; ".join(differences)}): resume it with its own, or train '
+                             'into another --output')
         self.model.load_state_dict(model.state_dict())
         self.optimizer.load_state_dict(extra['optimizer'])
         self.update, self.global_step = int(extra['update']), int(extra['global_step'])
@@ -464,8 +470,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f'reff_train: {error}', file=sys.stderr)
         return 2
     trainer = Trainer(config)
-    if resume and trainer.resume():
-        print(f'resumed {config.run_name} at update {trainer.update}')
+    try:
+        if resume and trainer.resume():
+            print(f'resumed {config.run_name} at update {trainer.update}')
+    except ValueError as error:
+        print(f'reff_train: {error}', file=sys.stderr)
+        return 2
     print(json.dumps(asdict(config)))
     try:
         trainer.run()
