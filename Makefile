@@ -9,6 +9,9 @@ STAMP := $(VENV)/.installed
 PACKAGES := $(wildcard ros_ws/src/*/setup.py)
 REAL_SCANS ?= ../shared/data/real_scans
 PYTEST_ARGS ?=
+# Test processes (pytest-xdist): two fit these two-core machines; a file's tests stay on
+# one worker, which keeps its module fixtures whole. TEST_WORKERS=0 runs in this process.
+TEST_WORKERS ?= 2
 DEMO_ARGS ?=
 
 # DDS stays on this machine unless the caller chose otherwise (on a robot they will).
@@ -35,11 +38,11 @@ $(STAMP): $(RUNTIME_STAMP) requirements-dev.txt
 	@touch $(STAMP)
 
 test: $(STAMP)
-	$(VPY) -m pytest $(PYTEST_ARGS)
+	$(VPY) -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 # The tests marked slow, left out of `make test` (docs/testing.md lists them).
 test-slow: $(STAMP)
-	$(VPY) -m pytest -m slow $(PYTEST_ARGS)
+	$(VPY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m slow $(PYTEST_ARGS)
 
 demo: $(RUNTIME_STAMP)
 	$(VENV)/bin/reff_demo $(DEMO_ARGS)

@@ -1,4 +1,9 @@
-"""Shared test setup: DDS isolated on loopback with a random domain per test run."""
+"""Shared test setup: DDS isolated on loopback with a random domain per test run.
+
+Under pytest-xdist (``make test`` runs two workers) each worker draws its domains from
+its own share of 1-101 (:func:`worker_share`), so that two workers never meet on one
+domain.
+"""
 
 import os
 from pathlib import Path
@@ -8,7 +13,31 @@ import pytest
 
 # Set before anything imports rclpy: every test run gets its own DDS domain on loopback.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 101)))
+
+_DRAWN = 'REFF_TEST_DOMAIN_DRAWN'
+"""The process (xdist worker id, '' for none) whose domain was drawn here: a worker
+inherits its controller's draw, which is not a choice of the user's."""
+_GIVEN = 'REFF_TEST_DOMAIN_GIVEN'
+"""The domain the user gave, which the other workers' draws keep clear of."""
+
+
+def worker_share() -> list[int]:
+    """Return the domains (of 1-101) this pytest-xdist worker may draw, all if none."""
+    index = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    given = os.environ.get(_GIVEN, '')
+    return [d for d in range(1, 102) if d % count == index and str(d) != given]
+
+
+_worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+if 'ROS_DOMAIN_ID' in os.environ and _DRAWN not in os.environ:
+    os.environ[_GIVEN] = os.environ['ROS_DOMAIN_ID']
+# The user's domain, if any, stays the first worker's; every other draws from its share,
+# once (this module may be imported again by the tests).
+if not (os.environ.get(_GIVEN) and _worker in ('', 'gw0')) and (
+        os.environ.get(_DRAWN) != _worker):
+    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().choice(worker_share()))
+    os.environ[_DRAWN] = _worker
 
 REPO = Path(__file__).resolve().parents[1]
 REAL_SCANS = Path(os.environ.get('REAL_SCANS', REPO.parent / 'shared' / 'data' / 'real_scans'))

@@ -119,8 +119,10 @@ def fresh_domain() -> int:
 
     The ``no_nodes_left`` fixture checks after the test that no node is left on it.
     """
+    from conftest import worker_share
+
     taken = int(os.environ.get('ROS_DOMAIN_ID', '0'))
-    domain = random.SystemRandom().choice([d for d in range(1, 102) if d != taken])
+    domain = random.SystemRandom().choice([d for d in worker_share() if d != taken])
     fresh_domains.append(domain)
     return domain
 

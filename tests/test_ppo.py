@@ -143,7 +143,8 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
     metrics = trainer.run()
     assert metrics['intrinsic_per_step'] != 0.0
     # Resumed with settings other than its own, the run is refused and left as it was.
-    with pytest.raises(ValueError, match=r'reward\.alpha: 10\.0 -> 2\.5; cost_coefficient: 0\.1 -> 1\.0'):
+    with pytest.raises(ValueError,
+                       match=r'reward\.alpha: 10\.0 -> 2\.5; cost_coefficient: 0\.1 -> 1\.0'):
         Trainer(tiny(tmp_path, 'reff', total_steps=512, cost_coefficient=1.0,
                      reward=RewardSettings(alpha=2.5)), quiet=True).resume()
     resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512, threads=1), quiet=True)
@@ -186,8 +187,8 @@ def test_run_differences_name_what_shapes_learning_and_only_that():
     assert run_differences(ppo, TrainConfig(method='ppo_ent', entropy_coefficient=0.01)) == []
     assert run_differences(ppo, TrainConfig(method='ppo_ent', entropy_coefficient=0.02)) == [
         'entropy_coefficient: 0.01 -> 0.02']
-    assert run_differences(ppo, TrainConfig(method='ppo')) == ["method: 'ppo_ent' -> 'ppo'",
-                                                                'entropy_coefficient: 0.01 -> 0.0']
+    assert run_differences(ppo, TrainConfig(method='ppo')) == [
+        "method: 'ppo_ent' -> 'ppo'", 'entropy_coefficient: 0.01 -> 0.0']
 
 
 def test_bad_configs():

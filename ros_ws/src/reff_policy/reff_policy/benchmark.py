@@ -2,9 +2,10 @@
 reff_benchmark: train a grid of tasks x methods x seeds, evaluate it, write one report.
 
 Each run is ``reff_train`` with the given budget (a run whose ``final.pt`` already
-exists in ``--runs`` with the same budget is reused, so an interrupted grid
-continues; one trained with other settings stops the grid before anything trains); up to ``--jobs`` runs train at once, each in its own process with one
-torch thread, or with ``--backend ray`` as Ray Tune trials (:mod:`reff_policy.ray_grid`).
+exists in ``--runs`` with the same budget is reused, so an interrupted grid continues;
+one trained with other settings stops the grid before anything trains); up to
+``--jobs`` runs train at once, each in its own process with one torch thread, or with
+``--backend ray`` as Ray Tune trials (:mod:`reff_policy.ray_grid`).
 Each task is then evaluated by ``reff_evaluate``'s protocol and the report
 ``<output>/report.md`` gathers the tables and figures: learning curves (training success
 rate and return against steps, mean and min-max over seeds), success bars and timestep
