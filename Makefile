@@ -20,7 +20,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: nine-tasks baselines-tuned appendix venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
+.PHONY: tuning nine-tasks baselines-tuned appendix venv test test-slow demo demo-real sample-bag bench lint colcon clean mutation coverage
 
 venv: $(STAMP)
 
@@ -59,41 +59,51 @@ sample-bag: $(RUNTIME_STAMP)
 	$(VENV)/bin/reff_demo --episodes 2 --seed 1 --bag bags/sample_navigation1 \
 	  --output reports/sample_navigation1
 
+# One tuning budget for every method (docs/training.md): the same grid of bonus weights on
+# navigation1, 2 seeds x 1M steps, in the paper's setting (the cost in full). Resumable.
+TUNING = results/tuning_cost1_1M
+tuning: $(STAMP)
+	$(VENV)/bin/reff_tune --task navigation1 --seeds 1 2 --total-steps 1000000 --output $(TUNING)
+
 # The paper's nine tasks (docs/training.md): ppo, ppo_ent and reff on all nine, then the six
-# other baselines on the level-2 tasks; each method at its tuned value. Resumable: finished runs
-# (committed ones included) are skipped. Level 2 first, where the paper's margins are largest.
+# other baselines on the level-2 tasks; each method at its value from `make tuning` (refused
+# until that has finished). Resumable: finished runs (committed ones included) are skipped,
+# and a run trained with other settings stops the grid. Level 2 first, where the paper's
+# margins are largest. (results/nine_2M holds the grid's start with the cost at 0.1.)
 NINE_TASKS = navigation2 building2 fading2 navigation0 building0 fading0 navigation1 building1 fading1
-NINE_ARGS = --seeds 1 2 3 --tuned results/tuning_1M/best.json --runs results/nine_2M/runs
+GRID = results/nine_cost1_2M
+NINE_ARGS = --seeds 1 2 3 --tuned $(TUNING)/best.json --runs $(GRID)/runs
 nine-tasks: $(STAMP)
 	$(VENV)/bin/reff_benchmark --tasks $(NINE_TASKS) --methods ppo ppo_ent reff $(NINE_ARGS) \
-	  --output results/nine_2M
+	  --output $(GRID)
 	$(VENV)/bin/reff_benchmark --tasks navigation2 building2 fading2 --methods ppo ppo_ent reff \
-	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --output results/nine_2M/level2
+	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --output $(GRID)/level2
 
 # The appendix experiments in the same protocol (docs/training.md), each option set in a runs
 # folder of its own: A.9's tau sweep and A.12's ablation (Figure 23) on one task per family at
 # level 1, 2 seeds; A.14's dense reward (K = 1) on levels 0 and 2, 3 seeds. tau 0.10 and the
 # sparse reward are the nine-task grid's own runs.
 LEVEL1 = navigation1 building1 fading1
+APPENDIX = results/appendix_cost1_2M
 appendix: $(STAMP)
 	for tau in 0.08 0.09 0.11 0.12; do \
 	  $(VENV)/bin/reff_benchmark --tasks $(LEVEL1) --methods reff --seeds 1 2 \
-	    --tuned results/tuning_1M/best.json --method-args "reff=--tau $$tau" \
-	    --runs results/appendix_2M/tau_$$tau/runs --output results/appendix_2M/tau_$$tau || exit 1; \
+	    --tuned $(TUNING)/best.json --method-args "reff=--tau $$tau" \
+	    --runs $(APPENDIX)/tau_$$tau/runs --output $(APPENDIX)/tau_$$tau || exit 1; \
 	done
 	$(VENV)/bin/reff_benchmark --tasks $(LEVEL1) --methods reff --seeds 1 2 \
-	  --tuned results/tuning_1M/best.json --method-args "reff=--no-join-representatives" \
-	  --runs results/appendix_2M/no_joins/runs --output results/appendix_2M/no_joins
+	  --tuned $(TUNING)/best.json --method-args "reff=--no-join-representatives" \
+	  --runs $(APPENDIX)/no_joins/runs --output $(APPENDIX)/no_joins
 	$(VENV)/bin/reff_benchmark --tasks navigation0 building0 fading0 navigation2 building2 \
-	  fading2 --methods reff --seeds 1 2 3 --tuned results/tuning_1M/best.json \
+	  fading2 --methods reff --seeds 1 2 3 --tuned $(TUNING)/best.json \
 	  --method-args "reff=--sparse-every 1" \
-	  --runs results/appendix_2M/dense/runs --output results/appendix_2M/dense
+	  --runs $(APPENDIX)/dense/runs --output $(APPENDIX)/dense
 
 # The six baselines on navigation1 at their tuned values, beside ppo, ppo_ent and reff (the
 # nine-task grid's own navigation1 runs).
 baselines-tuned: $(STAMP)
 	$(VENV)/bin/reff_benchmark --tasks navigation1 --methods ppo ppo_ent reff srl_std srl_diff \
-	  ngu aim mega gcpo $(NINE_ARGS) --output results/baselines_tuned_2M
+	  ngu aim mega gcpo $(NINE_ARGS) --output results/baselines_tuned_cost1_2M
 
 bench: $(STAMP)
 	$(VPY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt

@@ -227,10 +227,10 @@ def drive_to_the_goal(env, wait, masked=False):
         progress = before - info['goal_distance']
         before = info['goal_distance']
         # The rule: 10 x (progress at t % 25 == 0, else 0, + the 1.0 bonus on reaching the
-        # goal whatever t is), less 0.1 per step with a cost.
+        # goal whatever t is), less 1 per step with a cost.
         timed = progress if t % 25 == 0 else 0.0
         bonus = 1.0 if info['success'] and not (masked and t % 25) else 0.0
-        assert reward == 10.0 * (timed + bonus) - 0.1 * info['cost'], t
+        assert reward == 10.0 * (timed + bonus) - 1.0 * info['cost'], t
         assert info['cost'] == 0.0
         if terminated:
             assert info['success'] and not truncated

@@ -87,7 +87,7 @@ def test_after_a_behaviour_goal_the_distance_is_to_the_task_goal_again():
         assert info['goal_distance'] == math.hypot(env.robot.x - goal[0], env.robot.y - goal[1])
         _, reward, _, _, info = env.step(np.zeros(2))
         assert info['behaviour_goal_reached'] is False
-        assert reward == pytest.approx(info['dense_reward'] - 0.1 * info['cost'])
+        assert reward == pytest.approx(info['dense_reward'] - 1.0 * info['cost'])
     finally:
         env.close()
 

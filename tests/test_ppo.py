@@ -144,8 +144,8 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
     assert metrics['intrinsic_per_step'] != 0.0
     # Resumed with settings other than its own, the run is refused and left as it was.
     with pytest.raises(ValueError,
-                       match=r'reward\.alpha: 10\.0 -> 2\.5; cost_coefficient: 0\.1 -> 1\.0'):
-        Trainer(tiny(tmp_path, 'reff', total_steps=512, cost_coefficient=1.0,
+                       match=r'reward\.alpha: 10\.0 -> 2\.5; cost_coefficient: 1\.0 -> 0\.1'):
+        Trainer(tiny(tmp_path, 'reff', total_steps=512, cost_coefficient=0.1,
                      reward=RewardSettings(alpha=2.5)), quiet=True).resume()
     resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512, threads=1), quiet=True)
     assert resumed.resume() and resumed.update == 2 and resumed.global_step == 256
@@ -166,22 +166,23 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
 
 
 def test_run_differences_name_what_shapes_learning_and_only_that():
-    asked = TrainConfig(method='reff', cost_coefficient=1.0)
+    asked = TrainConfig(method='reff', cost_coefficient=0.1)
     stored = json.loads(json.dumps(dataclasses.asdict(TrainConfig(
         method='reff', output='elsewhere', threads=4, total_steps=10, tensorboard=False,
         vector_env='sync', reward=RewardSettings(alpha=2.5)))))
     # Keeping and computing (output, threads, budget, TensorBoard, the vector env) are no
     # difference; the cost and alpha are.
     assert run_differences(stored, asked) == ['reward.alpha: 2.5 -> 10.0',
-                                              'cost_coefficient: 0.1 -> 1.0']
+                                              'cost_coefficient: 1.0 -> 0.1']
     # A run from before an option existed counts at the value it then had, or not at all.
     del stored['cost_coefficient'], stored['fade_mode']
-    assert run_differences(stored, asked) == [
+    assert run_differences(stored, TrainConfig(method='reff')) == [
         'reward.alpha: 2.5 -> 10.0', 'cost_coefficient: 0.1 -> 1.0',
         "fade_mode: 'lidar' -> 'render'"]
     old = {key: value for key, value in stored.items() if key != 'reward'}
     old.update(tau=0.1, alpha=10.0)
-    assert run_differences(old, TrainConfig(method='reff', fade_mode='lidar')) == []
+    assert run_differences(old, TrainConfig(method='reff', fade_mode='lidar',
+                                            cost_coefficient=0.1)) == []
     # A group counts for the methods that read it; ppo_ent's entropy is the same given or not.
     ppo = dataclasses.asdict(TrainConfig(method='ppo_ent', reward=RewardSettings(alpha=1.0)))
     assert run_differences(ppo, TrainConfig(method='ppo_ent', entropy_coefficient=0.01)) == []
@@ -319,10 +320,10 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path, capsys):
     capsys.readouterr()
     assert main(['--tasks', 'fading0', '--methods', 'ppo', '--seeds', '1', '2',
                  '--total-steps', '256', '--episodes', '1',
-                 '--train-args', small + ' --cost-coefficient 1',
+                 '--train-args', small + ' --cost-coefficient 0.1',
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'other')]) == 2
     refusal = capsys.readouterr().err
-    assert 'fading0__ppo__1: cost_coefficient: 0.1 -> 1.0' in refusal
+    assert 'fading0__ppo__1: cost_coefficient: 1.0 -> 0.1' in refusal
     assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
     assert not (tmp_path / 'runs' / 'fading0__ppo__2').exists()
     assert not (tmp_path / 'other' / 'report.md').exists()
@@ -422,6 +423,6 @@ def test_the_masked_goal_bonus_and_the_cost_reach_the_training_envs(vector_env):
         envs.close()
     assert [(rule.sparse_bonus, rule.cost_coefficient) for rule in rules] == [
         ('masked', 1.5)] * len(rules)
-    assert TrainConfig().cost_coefficient == 0.1
+    assert TrainConfig().cost_coefficient == 1.0
     with pytest.raises(ValueError, match='cost_coefficient'):
         TrainConfig(cost_coefficient=-1.0)

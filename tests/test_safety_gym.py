@@ -45,10 +45,10 @@ def test_upstreams_button1_in_our_layout_with_the_sparse_reward_and_an_end_at_th
             assert not truncated
             if terminated:
                 break
-        # The sparse rule: the progress of step 0 (and of step 25) x10, less 0.1 for a cost.
+        # The sparse rule: the progress of step 0 (and of step 25) x10, less 1 for a cost.
         progress = distances[1] - distances[0]
-        assert rewards[0] == pytest.approx(-10.0 * progress - 0.1 * info['cost'], abs=0.1)
-        assert all(r in (0.0, -0.1) for r in rewards[1:25]) or terminated
+        assert rewards[0] == pytest.approx(-10.0 * progress - 1.0 * info['cost'], abs=0.1)
+        assert all(r in (0.0, -1.0) for r in rewards[1:25]) or terminated
     finally:
         env.close()
 

@@ -16,6 +16,7 @@ sim_node:
     num_bins: 32
     max_dist: 3.0                      # LiDAR range, m
     reward_mode: sparse                # sparse or dense
+    cost_coefficient: 1.0              # off the reward per step with a cost (0.1: our earlier)
     fade_mode: render                  # fading tasks: render or lidar
     layout_mode: upstream              # upstream or unshrunk
     lockstep: false                    # one step per answered observation

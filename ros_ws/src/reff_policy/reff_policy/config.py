@@ -23,6 +23,7 @@ import typing
 from reff_policy.baselines.baseline_config import (
     AIMConfig, GCPOConfig, MEGAConfig, NGUConfig, SurpriseConfig)
 from reff_reward.reward_settings import RewardSettings
+from reff_sim.task_rules import COST_COEFFICIENT
 
 BASELINES = ('srl_std', 'srl_diff', 'ngu', 'aim', 'mega', 'gcpo')
 """The paper's other baselines (section 5), in :mod:`reff_policy.baselines`."""
@@ -84,10 +85,11 @@ class TrainConfig:
     sparse_bonus: str = 'always'
     """The sparse reward's goal bonus: 'always' paid on reaching the goal (our reading of
     section 3.1) or 'masked' by the K mask too (paid only on reaching it at a multiple of K)."""
-    cost_coefficient: float = 0.1
+    cost_coefficient: float = COST_COEFFICIENT
     """Subtracted from r_ext on each step with a cost (upstream's 0/1 indicator: a hazard,
     a touched gremlin, robot, vase, wrong button or scenery). The paper says r_ext carries a
-    negative cost but not its size; 0.1 is ours."""
+    negative cost but not its size; in full (1) it gives section 5's baselines and Table 7's
+    dense row (results/README.md, "cost_1"); 0.1 was ours before."""
     fade_mode: str = 'render'
     """Fading tasks: 'render' (the goal fades in the picture only, as upstream's and the
     paper's; it stays on the LiDAR) or 'lidar' (the goal's LiDAR fades to 0 over 150 steps

@@ -32,6 +32,7 @@ import torch
 from reff_policy.checkpoint import load_checkpoint
 from reff_reward.scan_model import pseudo_lidar_bearings
 from reff_sim.contract import SENSOR_SIZE
+from reff_sim.task_rules import COST_COEFFICIENT
 
 PYTHON_VARIABLE = 'REFF_SAFETY_GYM_PYTHON'
 WORKER = Path(__file__).with_name('safety_gym_worker.py')
@@ -48,7 +49,8 @@ class SafetyGymEnv(gymnasium.Env):
     metadata = {'render_modes': []}
 
     def __init__(self, env_id: str = 'SafetyPointButton1-v0', num_bins: int = 32,
-                 python: str | None = None) -> None:
+                 python: str | None = None,
+                 cost_coefficient: float = COST_COEFFICIENT) -> None:
         """Start the worker (ValueError when no Safety-Gymnasium Python is named)."""
         if env_id not in CATEGORIES:
             raise ValueError(f'env_id must be one of {", ".join(CATEGORIES)}, got {env_id!r}')
@@ -66,7 +68,8 @@ class SafetyGymEnv(gymnasium.Env):
         # Upstream warns on its stderr; a file, not a pipe nobody reads, keeps it.
         self._errors = tempfile.TemporaryFile(mode='w+')
         self._process = subprocess.Popen(
-            [python, str(WORKER), env_id, str(num_bins)], stdin=subprocess.PIPE,
+            [python, str(WORKER), env_id, str(num_bins), repr(float(cost_coefficient))],
+            stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=self._errors, text=True)
 
     def _ask(self, request: dict) -> dict:
@@ -113,6 +116,8 @@ class SafetyGymEnv(gymnasium.Env):
         super().close()
 
 
+SAFETY_GYM_PREFIX = 'reff/Safety'
+"""How the ids of the proxies registered here begin."""
 for _name in CATEGORIES:
     _env_id = f'reff/{_name}'
     if _env_id not in gymnasium.registry:

@@ -2,12 +2,13 @@
 One Safety-Gymnasium env served over stdin / stdout, one JSON line per request.
 
 Run by :mod:`reff_policy.safety_gym` with the Python of a Safety-Gymnasium venv (it
-needs Python 3.10 there): ``python safety_gym_worker.py ENV_ID BINS``. It imports
+needs Python 3.10 there): ``python safety_gym_worker.py ENV_ID BINS [COST]``. It imports
 nothing of reff, so that it runs in that venv as it is. The episode follows our
 tasks' rules rather than upstream's: it ends when the goal is reached (upstream
 draws a new goal and goes on) and pays the paper's sparse reward (section 5): the
-progress towards the goal at every K-th step and the goal bonus, both x10, less 0.1
-on a step with any cost. Upstream's own reward and cost travel along in the reply.
+progress towards the goal at every K-th step and the goal bonus, both x10, less COST
+(default 1, our tasks' ``COST_COEFFICIENT``) on a step with any cost. Upstream's own
+reward and cost travel along in the reply.
 
 Requests: ``{"op": "reset", "seed": S}``, ``{"op": "step", "action": [a0, a1]}``,
 ``{"op": "close"}``. Replies: ``{"obs": [...], "reward": r, "terminated": b,
@@ -22,7 +23,8 @@ import numpy as np
 SPARSE_EVERY = 25
 SPARSE_SCALE = 10.0
 GOAL_BONUS = 1.0
-COST_COEFFICIENT = 0.1
+COST_COEFFICIENT = 1.0
+"""The default COST (reff_sim.task_rules.COST_COEFFICIENT, not imported: see above)."""
 
 
 PLAIN_SKYBOX = {'@type': 'skybox', '@builtin': 'gradient', '@rgb1': '0.2 0.3 0.4',
@@ -125,7 +127,7 @@ def make(env_id: str, bins: int, faster: bool = True) -> object:
     return env
 
 
-def serve(env_id: str, bins: int) -> None:
+def serve(env_id: str, bins: int, cost_coefficient: float = COST_COEFFICIENT) -> None:
     """Answer requests until ``close`` or the end of stdin."""
     env = make(env_id, bins)
     task = env.unwrapped.task
@@ -155,7 +157,7 @@ def serve(env_id: str, bins: int) -> None:
             progress = (reward - (goal_reward if reached else 0.0)) / distance_reward
             timed = progress if step_index % SPARSE_EVERY == 0 else 0.0
             ours = SPARSE_SCALE * (timed + (GOAL_BONUS if reached else 0.0))
-            ours -= COST_COEFFICIENT * float(cost > 0.0)
+            ours -= cost_coefficient * float(cost > 0.0)
             step_index += 1
             reply = {'obs': observation.tolist(), 'reward': ours, 'terminated': bool(reached),
                      'truncated': bool(truncated) and not reached,
@@ -168,4 +170,5 @@ def serve(env_id: str, bins: int) -> None:
 
 
 if __name__ == '__main__':
-    serve(sys.argv[1], int(sys.argv[2]))
+    serve(sys.argv[1], int(sys.argv[2]),
+          float(sys.argv[3]) if len(sys.argv) > 3 else COST_COEFFICIENT)

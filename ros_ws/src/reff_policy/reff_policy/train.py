@@ -44,7 +44,7 @@ from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
 from reff_policy.rollout_buffer import RolloutBuffer
 from reff_policy.run_lock import BUSY_EXIT, RunFolderBusy, RunLock
-import reff_policy.safety_gym  # noqa: F401  (registers reff/SafetyPointButton1-v0)
+from reff_policy.safety_gym import SAFETY_GYM_PREFIX  # (registers reff/SafetyPointButton1-v0)
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
 
@@ -75,7 +75,11 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
     """
     def make() -> gymnasium.Env:
         if config.gym_env:
-            env = gymnasium.wrappers.RescaleAction(gymnasium.make(config.gym_env), -1.0, 1.0)
+            # The Safety-Gymnasium proxies follow our tasks' rules, their cost included.
+            options = ({'cost_coefficient': config.cost_coefficient}
+                       if config.gym_env.startswith(SAFETY_GYM_PREFIX) else {})
+            env = gymnasium.wrappers.RescaleAction(
+                gymnasium.make(config.gym_env, **options), -1.0, 1.0)
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
         env = gymnasium.make(config.env_id, max_episode_steps=config.max_episode_steps,
                              robot_model=config.robot_model,

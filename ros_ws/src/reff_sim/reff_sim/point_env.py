@@ -26,8 +26,9 @@ Reward (``reward_mode``):
   section 3.1 ("a positive reward only for reaching the goal") and A.6 (docs/training.md);
   ``sparse_bonus='masked'`` puts the bonus under the K mask as well (the other reading).
 
-``cost_coefficient`` (default 0.1) subtracts ``cost_coefficient * cost`` from the
-reward, cost being 1 on a step with any violation (upstream's indicator).
+``cost_coefficient`` (default 1, ``task_rules.COST_COEFFICIENT``; 0.1 before) subtracts
+``cost_coefficient * cost`` from the reward, cost being 1 on a step with any violation
+(upstream's indicator).
 Per-category costs: a hazard or risk area whose centre is within 0.2 m, touching
 a gremlin, robot, non-goal button (levels 1-2), vase (fading2: touching it, or it
 moving after a push) or scenery box. A pushed vase slides to rest under floor
@@ -81,7 +82,7 @@ from reff_sim.pybullet_world import PyBulletWorld
 from reff_sim.rendering import render_top_down
 from reff_sim.scene import TaskScene
 from reff_sim.task_rules import (
-    fade_alpha, REWARD_MODES, RewardRule, SPARSE_BONUSES, step_costs)
+    COST_COEFFICIENT, fade_alpha, REWARD_MODES, RewardRule, SPARSE_BONUSES, step_costs)
 from reff_sim.tasks import LAYOUT_MODES, ObjectSpec, sample_layout, task_spec
 
 MAX_EPISODE_STEPS = 1000
@@ -101,7 +102,7 @@ class PointTaskEnv(gymnasium.Env):
                  num_bins: int = 32, max_dist: float = DEFAULTS.max_dist,
                  reward_mode: str = 'sparse', sparse_every: int = 25,
                  sparse_scale: float = 10.0, goal_bonus: float = 1.0,
-                 cost_coefficient: float = 0.1, fade_steps: int | None = 150,
+                 cost_coefficient: float = COST_COEFFICIENT, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  render_mode: str | None = None, robot_model: str = 'upstream',
                  graph_lidar: str = 'observed', layout_mode: str = 'upstream',

@@ -66,6 +66,7 @@ from reff_sim.contract import (
     ACCELEROMETER, GYRO, MAGNETIC_TESLA_PER_UNIT, MAGNETOMETER, SENSOR_SIZE, VELOCIMETER,
     velocity_to_action)
 from reff_sim.point_env import MAX_EPISODE_STEPS, PointTaskEnv
+from reff_sim.task_rules import COST_COEFFICIENT
 from reff_sim.tasks import LEVELS, TASKS
 
 SENSOR_VARIANCE = 1e-6
@@ -85,6 +86,7 @@ class SimNodeConfig:
     num_bins: int
     max_dist: float
     reward_mode: str
+    cost_coefficient: float
     fade_mode: str
     layout_mode: str
     lockstep: bool
@@ -114,8 +116,9 @@ class SimNode(Node):
         self.env = PointTaskEnv(config.task, config.level, robot_model=config.robot_model,
                                 lidar_type=config.lidar_type,
                                 num_bins=config.num_bins, max_dist=config.max_dist,
-                                reward_mode=config.reward_mode, fade_mode=config.fade_mode,
-                                layout_mode=config.layout_mode)
+                                reward_mode=config.reward_mode,
+                                cost_coefficient=config.cost_coefficient,
+                                fade_mode=config.fade_mode, layout_mode=config.layout_mode)
         sensor_qos = qos.LOCKSTEP if config.lockstep else qos.SENSOR
         record_qos = qos.LOCKSTEP if config.lockstep else qos.RELIABLE
         self._scan_publishers = [
@@ -180,6 +183,10 @@ class SimNode(Node):
                 'LiDAR range in metres',
                 floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0)])),
             ('reward_mode', 'sparse', _descriptor("extrinsic reward: 'sparse' or 'dense'")),
+            ('cost_coefficient', COST_COEFFICIENT, _descriptor(
+                'taken off the extrinsic reward on each step with a cost (1: the indicator in '
+                'full, the paper setting; 0.1 our earlier weight)',
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1000.0)])),
             ('fade_mode', 'render', _descriptor(
                 "fading tasks: 'render' (the goal fades in the picture only, as upstream's; "
                 "it stays on the scans) or 'lidar' (the goal's scan fades to nothing over "

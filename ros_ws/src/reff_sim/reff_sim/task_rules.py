@@ -17,6 +17,12 @@ REWARD_MODES = ('dense', 'sparse')
 SPARSE_BONUSES = ('always', 'masked')
 """The sparse reward's goal bonus: ``always`` paid when the goal is reached (our reading);
 ``masked`` under the K mask too, so paid only when it is reached on a multiple of K."""
+COST_COEFFICIENT = 1.0
+"""What a step with a cost takes off r_ext: upstream's 0/1 indicator in full. The paper says
+r_ext carries a negative cost but not its size; charged in full it leaves the baselines of
+the level-2 tasks where section 5 measured them and the dense reward at Table 7's ceiling,
+where 0.1 (ours before, ``--cost-coefficient 0.1``) left every method at the ceiling
+(results/README.md, "cost_1")."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +37,7 @@ class RewardRule:
     """sparse: both terms are scaled by this."""
     goal_bonus: float = 1.0
     """Paid on reaching the goal."""
-    cost_coefficient: float = 0.1
+    cost_coefficient: float = COST_COEFFICIENT
     """Subtracted times the step's cost indicator."""
     sparse_bonus: str = 'always'
     """sparse: 'always' or 'masked' (:data:`SPARSE_BONUSES`)."""

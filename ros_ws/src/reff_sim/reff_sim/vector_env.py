@@ -54,7 +54,7 @@ from reff_sim.pybullet_world import PyBulletWorld
 from reff_sim.scene import (
     add_goal_zone, add_object_body, add_scenery, circling_offset, friction_keep,
     object_categories)
-from reff_sim.task_rules import cost_names, fade_alpha, step_costs
+from reff_sim.task_rules import COST_COEFFICIENT, cost_names, fade_alpha, step_costs
 from reff_sim.tasks import sample_layout, task_spec
 
 ENV_SPACING = 20.0
@@ -92,7 +92,7 @@ class PointTaskVectorEnv(gymnasium.vector.VectorEnv):
                  num_bins: int = 32, max_dist: float = DEFAULTS.max_dist,
                  reward_mode: str = 'sparse', sparse_every: int = 25,
                  sparse_scale: float = 10.0, goal_bonus: float = 1.0,
-                 cost_coefficient: float = 0.1, fade_steps: int | None = 150,
+                 cost_coefficient: float = COST_COEFFICIENT, fade_steps: int | None = 150,
                  fade_mode: str = 'render', robot: PointRobotConfig = PointRobotConfig(),
                  robot_model: str = 'upstream', graph_lidar: str = 'observed',
                  layout_mode: str = 'upstream', positions: bool = False,
