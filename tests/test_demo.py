@@ -166,10 +166,11 @@ def test_each_shipped_checkpoint_is_a_reff_policy_of_its_task():
         config = json.loads(extra['config'])
         assert (layout.name, config['method']) == (name, 'reff'), path
         assert (REPO / path).with_name('metrics.csv').is_file()
-    # The nine-task grid's run takes over from the pilot's once it is committed.
-    assert shipped_checkpoint('navigation1', REPO).parts[:2] == (
-        ('results', 'nine_2M') if (REPO / 'results/nine_2M/runs/navigation1__reff__1/final.pt')
-        .is_file() else ('results', 'pilot_2M'))
+    # The nine-task grid's run takes over from the pilot's once it is committed, the grid in
+    # the paper's setting before its start with the cost at 0.1.
+    committed = [grid for grid in ('nine_cost1_2M', 'nine_2M', 'pilot_2M')
+                 if (REPO / 'results' / grid / 'runs/navigation1__reff__1/final.pt').is_file()]
+    assert shipped_checkpoint('navigation1', REPO).parts[:2] == ('results', committed[0])
     assert shipped_checkpoint('navigation1', REPO / 'nowhere') is None
 
 

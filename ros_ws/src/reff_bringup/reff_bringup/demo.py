@@ -41,8 +41,9 @@ from reff_sim.tasks import LEVELS, TASKS
 
 TASK_NAMES = [f'{t}{level}' for t in TASKS for level in LEVELS]
 """The nine tasks, by name."""
-NINE_TASK_RUNS = Path('results/nine_2M/runs')
-"""The nine-task grid's runs: each task's seed-1 reff run is the checkpoint the demo ships."""
+NINE_TASK_RUNS = (Path('results/nine_cost1_2M/runs'), Path('results/nine_2M/runs'))
+"""The nine-task grid's runs, in the paper's setting (the cost in full) then its start with the
+cost at 0.1: each task's seed-1 reff run is the checkpoint the demo ships."""
 PILOT_CHECKPOINTS = {
     'navigation1': Path('results/pilot_2M/runs/navigation1__reff__1/final.pt'),
     'fading1': Path('results/pilot_2M/runs/fading1__reff__1/final.pt'),
@@ -56,9 +57,11 @@ def shipped_checkpoint(name: str, root: Path = Path('.')) -> Path | None:
 
     Relative to the repository root ``root`` (where ``make demo`` runs; elsewhere give
     --checkpoint): the nine-task grid's seed-1 reff run of the task once it is committed
-    (its metrics.csv beside it, its config inside), else the pilot's.
+    (its metrics.csv beside it, its config inside), the grid in the paper's setting first,
+    else the pilot's.
     """
-    for path in (NINE_TASK_RUNS / f'{name}__reff__1' / 'final.pt', PILOT_CHECKPOINTS.get(name)):
+    grids = [runs / f'{name}__reff__1' / 'final.pt' for runs in NINE_TASK_RUNS]
+    for path in (*grids, PILOT_CHECKPOINTS.get(name)):
         if path is not None and (root / path).is_file():
             return path
     return None
