@@ -114,7 +114,7 @@ def roll(path: Path, episodes: int) -> dict[str, np.ndarray]:
             if terminated or truncated:
                 break
     env.close()
-    data = np.array(rows)
+    data = np.array(rows).reshape(-1, 7)
     return {'episode': data[:, 0].astype(int), 'r_int': data[:, 1], 'goal': data[:, 2],
             'hazard': data[:, 3], 'vicinity': data[:, 4], 'distance': data[:, 5],
             'cost': data[:, 6]}
@@ -139,9 +139,15 @@ def rollouts(paths: list[Path], episodes: int, draws: int = 500) -> None:
           f'{draws} bootstrap draws of episodes')
     for path in paths:
         data = roll(path, episodes)
+        if len(data['r_int']) < 4:
+            print(f'{path.parent.name:<24} too few steps with the goal seen to fit')
+            continue
         near = data['distance'] < NEAR
         for name, mask in (('all steps', np.ones_like(near)),
                            (f'within {NEAR:g} m of a cost', near)):
+            if mask.sum() < 4:
+                print(f'{path.parent.name:<24} {name:<21} too few steps to fit')
+                continue
             a, b, c, _ = fit(data, mask)
             boot = []
             for _ in range(draws):
@@ -151,7 +157,8 @@ def rollouts(paths: list[Path], episodes: int, draws: int = 500) -> None:
                 sub = {k: v[take] for k, v in data.items()}
                 if len(take) > 3:
                     boot.append(fit(sub, np.ones(len(take), dtype=bool))[:3])
-            low, high = np.percentile(np.array(boot), [5, 95], axis=0)
+            low, high = (np.percentile(np.array(boot), [5, 95], axis=0) if boot
+                         else np.full((2, 3), np.nan))
             print(f'{path.parent.name:<24} {name:<21} steps {int(mask.sum()):6d}  '
                   f'a {a:7.3f} [{low[0]:.3f}; {high[0]:.3f}]  '
                   f'b {b:7.3f} [{low[1]:.3f}; {high[1]:.3f}]  '

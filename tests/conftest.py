@@ -23,10 +23,11 @@ _GIVEN = 'REFF_TEST_DOMAIN_GIVEN'
 
 def worker_share() -> list[int]:
     """Return the domains (of 1-101) this pytest-xdist worker may draw, all if none."""
-    index = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:])
     count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
-    given = os.environ.get(_GIVEN, '')
-    return [d for d in range(1, 102) if d % count == index and str(d) != given]
+    # A worker started in place of a dead one gets the next id (gw2 of 2): the dead one's share.
+    index = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:]) % count
+    given = int(os.environ.get(_GIVEN) or -1)
+    return [d for d in range(1, 102) if d % count == index and d != given]
 
 
 _worker = os.environ.get('PYTEST_XDIST_WORKER', '')

@@ -25,6 +25,7 @@ import yaml
 
 from conftest import REPO
 from reff_bringup.stack import build_parser
+from reff_policy.checkpoint import trained_simulator
 from reff_ros.node_runner import NODE_EXECUTOR
 from ros_helpers import finish, fresh_domain, ros_context, spin_until
 
@@ -99,11 +100,20 @@ def test_the_launch_file_starts_the_three_nodes_with_every_parameter_reff_stack_
     assert set(expected) == {('reff_sim', 'sim_node'), ('reff_reward_ros', 'reward_node'),
                              ('reff_policy', 'policy_node')}
     # What the stack's code passes: the lockstep session and executor for all three, the
-    # trained robot for the simulator, online training for the policy.
-    assert {'executor', 'session', 'lockstep', 'task', 'level', 'robot_model',
+    # trained simulator for the sim node, online training for the policy.
+    assert {'executor', 'session', 'lockstep', 'task', 'level',
             'max_episode_steps'} <= expected['reff_sim', 'sim_node']
     assert {'checkpoint', 'mode', 'total_steps'} <= expected['reff_policy', 'policy_node']
     assert launch_nodes() == expected
+    # The trained simulator (robot, fade, layouts, cost) reaches the sim node by one function
+    # in both: the stack's trained_setting, which the launch file calls too.
+    assert set(trained_simulator({})) == {'robot_model', 'fade_mode', 'layout_mode',
+                                          'cost_coefficient'}
+    for path in (STACK, LAUNCH):
+        tree = ast.parse(path.read_text())
+        called = {getattr(call.func, 'id', None) for call in ast.walk(tree)
+                  if isinstance(call, ast.Call)}
+        assert 'trained_setting' in called, path
 
 
 def test_the_launch_file_takes_every_reff_stack_option():

@@ -7,6 +7,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -147,6 +148,13 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
                        match=r'reward\.alpha: 10\.0 -> 2\.5; cost_coefficient: 1\.0 -> 0\.1'):
         Trainer(tiny(tmp_path, 'reff', total_steps=512, cost_coefficient=0.1,
                      reward=RewardSettings(alpha=2.5)), quiet=True).resume()
+    # A finished run alone (no checkpoint) is refused alike, not trained over.
+    lone = tmp_path / 'lone' / trainer.folder.name
+    lone.mkdir(parents=True)
+    shutil.copy(trainer.folder / 'final.pt', lone / 'final.pt')
+    with pytest.raises(ValueError, match=r'final\.pt was trained with other settings'):
+        Trainer(tiny(lone.parent, 'reff', total_steps=512, cost_coefficient=0.1),
+                quiet=True).resume()
     resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512, threads=1), quiet=True)
     assert resumed.resume() and resumed.update == 2 and resumed.global_step == 256
     resumed.run()
@@ -190,6 +198,12 @@ def test_run_differences_name_what_shapes_learning_and_only_that():
         'entropy_coefficient: 0.01 -> 0.02']
     assert run_differences(ppo, TrainConfig(method='ppo')) == [
         "method: 'ppo_ent' -> 'ppo'", 'entropy_coefficient: 0.01 -> 0.0']
+    # The LiDAR's range counts for every method; a run from before K was a setting had 25.
+    assert run_differences(ppo, TrainConfig(
+        method='ppo_ent', reward=RewardSettings(max_dist=5.0))) == ['reward.max_dist: 3.0 -> 5.0']
+    del ppo['sparse_every']
+    assert run_differences(ppo, TrainConfig(method='ppo_ent', sparse_every=1)) == [
+        'sparse_every: 25 -> 1']
 
 
 def test_bad_configs():
@@ -323,7 +337,8 @@ def test_benchmark_grid_trains_evaluates_and_reports(tmp_path, capsys):
                  '--train-args', small + ' --cost-coefficient 0.1',
                  '--runs', str(tmp_path / 'runs'), '--output', str(tmp_path / 'other')]) == 2
     refusal = capsys.readouterr().err
-    assert 'fading0__ppo__1: cost_coefficient: 1.0 -> 0.1' in refusal
+    assert 'fading0__ppo__1 (final.pt): cost_coefficient: 1.0 -> 0.1' in refusal
+    assert 'fading0__ppo__1 (checkpoint.pt): cost_coefficient: 1.0 -> 0.1' in refusal
     assert (tmp_path / 'runs' / 'fading0__ppo__1' / 'final.pt').stat().st_mtime == before
     assert not (tmp_path / 'runs' / 'fading0__ppo__2').exists()
     assert not (tmp_path / 'other' / 'report.md').exists()

@@ -28,6 +28,17 @@ def test_without_a_safety_gymnasium_python_the_env_says_what_to_set(monkeypatch)
         SafetyGymEnv()
 
 
+def test_the_worker_pays_our_tasks_rules_which_it_cannot_import():
+    from reff_policy import safety_gym_worker
+    from reff_sim import task_rules
+
+    # The worker runs in the Safety-Gymnasium venv without reff: its copies must agree.
+    assert (safety_gym_worker.COST_COEFFICIENT, safety_gym_worker.SPARSE_EVERY) == (
+        task_rules.COST_COEFFICIENT, task_rules.RewardRule().sparse_every)
+    assert (safety_gym_worker.SPARSE_SCALE, safety_gym_worker.GOAL_BONUS) == (
+        task_rules.RewardRule().sparse_scale, task_rules.RewardRule().goal_bonus)
+
+
 @needs_upstream
 def test_upstreams_button1_in_our_layout_with_the_sparse_reward_and_an_end_at_the_goal():
     env = SafetyGymEnv()

@@ -239,14 +239,17 @@ def test_the_simulator_runs_the_robot_and_fade_a_checkpoint_was_trained_with(tmp
 
     new = sim_parameters({'config': json.dumps({'robot_model': 'upstream',
                                                 'fade_mode': 'render',
-                                                'layout_mode': 'upstream'})})
-    assert {'robot_model:=upstream', 'fade_mode:=render', 'layout_mode:=upstream'} <= set(new)
+                                                'layout_mode': 'upstream',
+                                                'cost_coefficient': 1})})
+    assert {'robot_model:=upstream', 'fade_mode:=render', 'layout_mode:=upstream',
+            'cost_coefficient:=1.0'} <= set(new)
     # Checkpoints from before the options: the first-order robot, the LiDAR fade, the
-    # whole-extent layouts.
+    # whole-extent layouts, the cost at 0.1.
     old = sim_parameters({})
-    assert {'robot_model:=first_order', 'fade_mode:=lidar', 'layout_mode:=unshrunk'} <= set(old)
+    assert {'robot_model:=first_order', 'fade_mode:=lidar', 'layout_mode:=unshrunk',
+            'cost_coefficient:=0.1'} <= set(old)
     # A random policy (no checkpoint given) runs the simulator's defaults.
-    assert not any(p.startswith(('robot_model', 'fade_mode', 'layout_mode'))
+    assert not any(p.startswith(('robot_model', 'fade_mode', 'layout_mode', 'cost_coefficient'))
                    for p in sim_parameters({}, False))
 
 

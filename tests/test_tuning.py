@@ -81,6 +81,13 @@ def test_a_tiny_grid_trains_each_value_and_carries_the_best_forward(tmp_path):
     report = (tmp_path / 'report.md').read_text()
     assert report.count('| reff | --alpha |') == 2
     assert report.count('| yes |') == 1
+    # Asked for other settings than its runs', the tuning stops and chooses nothing.
+    chosen = (tmp_path / 'best.json').read_text()
+    assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',
+                 '--factors', '0.5', '2', '--total-steps', '128', '--episodes', '2',
+                 '--train-args', small + ' --cost-coefficient 0.1', '--no-train',
+                 '--output', str(tmp_path)]) == 2
+    assert (tmp_path / 'best.json').read_text() == chosen
     # Reported again without training: the same choice; a value never trained is named.
     again = tmp_path / 'again'
     assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',

@@ -27,9 +27,7 @@ from launch.event_handlers import OnProcessIO, OnShutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from reff_bringup.stack import READY_LINES, write_random_policy
-from reff_policy.checkpoint import (
-    load_checkpoint, trained_fade_mode, trained_layout_mode, trained_robot_model)
+from reff_bringup.stack import READY_LINES, trained_setting, write_random_policy
 from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
 from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE
@@ -61,13 +59,6 @@ def _flag(text: str) -> bool:
     if text.lower() not in ('true', 'false'):
         raise ValueError(f'expected true or false, got {text!r}')
     return text.lower() == 'true'
-
-
-def _trained_setting(checkpoint: Path) -> dict:
-    # A policy is only as good as the dynamics it learnt: run the simulator it was trained in.
-    _, _, extra = load_checkpoint(checkpoint)
-    return {'robot_model': trained_robot_model(extra), 'fade_mode': trained_fade_mode(extra),
-            'layout_mode': trained_layout_mode(extra)}
 
 
 def _training_parameters(value: dict, seed: int) -> dict:
@@ -115,7 +106,7 @@ def _nodes(context: object) -> list:
                              'executor': executor, 'task': task, 'level': level, 'seed': seed,
                              'rate': float(value['rate']), 'lockstep': lockstep,
                              'session': session},
-                             **(_trained_setting(checkpoint) if trained else {}),
+                             **trained_setting(checkpoint, trained),
                              **({'max_episode_steps': limit} if limit else {}))],
                          **common()),
         'reward_node': Node(package='reff_reward_ros', executable='reward_node',

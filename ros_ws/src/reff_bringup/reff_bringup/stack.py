@@ -31,8 +31,7 @@ import torch
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.checkpoint import (
-    load_checkpoint, ObservationLayout, save_checkpoint, trained_fade_mode, trained_layout_mode,
-    trained_robot_model)
+    load_checkpoint, ObservationLayout, save_checkpoint, trained_simulator)
 from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
 from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE
@@ -79,16 +78,15 @@ def node_commands(args: argparse.Namespace, checkpoint: Path,
     }
 
 
-def trained_setting(checkpoint: Path, trained: bool = True) -> dict[str, str]:
-    """Return the robot, fade and layouts ``checkpoint`` was trained with ({} if not ``trained``).
+def trained_setting(checkpoint: Path, trained: bool = True) -> dict[str, str | float]:
+    """Return the robot, fade, layouts and cost ``checkpoint`` was trained with.
 
-    A policy is only as good as the dynamics it learnt: the simulator runs those.
+    ({} if not ``trained``.) A policy is only as good as the dynamics it learnt: the
+    simulator runs those.
     """
     if not trained:
         return {}
-    _, _, extra = load_checkpoint(checkpoint)
-    return {'robot_model': trained_robot_model(extra), 'fade_mode': trained_fade_mode(extra),
-            'layout_mode': trained_layout_mode(extra)}
+    return trained_simulator(load_checkpoint(checkpoint)[2])
 
 
 def _training_parameters(args: argparse.Namespace) -> dict[str, str]:

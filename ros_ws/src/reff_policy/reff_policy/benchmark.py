@@ -62,8 +62,14 @@ def train_arguments(task: str, method: str, seed: int, args: argparse.Namespace)
 
 def requested_config(task: str, method: str, seed: int, args: argparse.Namespace
                      ) -> TrainConfig:
-    """Return the config reff_train would train one run of the grid with."""
-    options = parser_for(TrainConfig, '').parse_args(train_arguments(task, method, seed, args))
+    """Return the config reff_train would train one run of the grid with.
+
+    Options reff_train does not take exit as reff_train would (SystemExit, after argparse's
+    message); bad values raise ValueError.
+    """
+    parser = parser_for(TrainConfig, '')
+    parser.prog = 'reff_train'
+    options = parser.parse_args(train_arguments(task, method, seed, args))
     return config_from_arguments(TrainConfig, vars(options))
 
 
@@ -72,19 +78,24 @@ def settings_differences(grid: list[tuple[str, str, int]], args: argparse.Namesp
     """Return a line per run in ``--runs`` (finished or resumable) trained otherwise.
 
     A grid that reused such a run would report it under settings it did not train with,
-    and one that resumed it would mix two settings in one run.
+    and one that resumed it would mix two settings in one run. Both the final policy and
+    the checkpoint are read; one that cannot be read is named too.
     """
     lines = []
     for item in grid:
         folder = run_folder(args.runs, *item)
-        kept = [folder / name for name in ('final.pt', 'checkpoint.pt')
-                if (folder / name).is_file()]
-        if not kept:
-            continue
-        stored = json.loads(load_checkpoint(kept[0])[2].get('config') or '{}')
-        differences = run_differences(stored, requested_config(*item, args))
-        if differences:
-            lines.append(f'{folder}: {"; ".join(differences)}')
+        requested = requested_config(*item, args)
+        for name in ('final.pt', 'checkpoint.pt'):
+            if not (folder / name).is_file():
+                continue
+            try:
+                stored = json.loads(load_checkpoint(folder / name)[2].get('config') or '{}')
+            except Exception as error:  # whatever torch.load raises is reported
+                lines.append(f'{folder} ({name}): cannot be read: {error}')
+                continue
+            differences = run_differences(stored, requested)
+            if differences:
+                lines.append(f'{folder} ({name}): {"; ".join(differences)}')
     return lines
 
 
@@ -544,9 +555,15 @@ def main(argv: list[str] | None = None) -> int:
     args.output.mkdir(parents=True, exist_ok=True)
     grid = [(t, m, s) for t in args.tasks for m in args.methods for s in args.seeds]
     try:
-        differing = settings_differences(grid, args)
-    except (SystemExit, ValueError) as error:
+        for item in grid:
+            requested_config(*item, args)
+    except SystemExit:
+        print('reff_benchmark: --train-args or --method-args hold an option reff_train does '
+              'not take (above)', file=sys.stderr)
+        return 2
+    except ValueError as error:
         parser.error(f'--train-args or --method-args: {error}')
+    differing = settings_differences(grid, args)
     if differing:
         print('reff_benchmark: runs in ' + str(args.runs) + ' were trained with other settings '
               '(stored -> asked); give this grid another --runs, or ask for theirs:\n  '

@@ -134,6 +134,22 @@ def trained_robot_model(extra: dict) -> str:
     return config.get('robot_model', 'first_order')
 
 
+def trained_cost_coefficient(extra: dict) -> float:
+    """Return the cost coefficient a checkpoint was trained with (from its stored config).
+
+    Checkpoints written before the option existed were charged 0.1 a step with a cost.
+    """
+    config = json.loads(extra.get('config') or '{}')
+    return float(config.get('cost_coefficient', 0.1))
+
+
+def trained_simulator(extra: dict) -> dict[str, str | float]:
+    """Return the sim_node parameters of the world a checkpoint was trained in."""
+    return {'robot_model': trained_robot_model(extra), 'fade_mode': trained_fade_mode(extra),
+            'layout_mode': trained_layout_mode(extra),
+            'cost_coefficient': trained_cost_coefficient(extra)}
+
+
 def trained_reward(extra: dict, categories: tuple[str, ...], max_dist: float) -> RewardConfig:
     """Return the R_eff reward a checkpoint's run used (its tau, beta and joins).
 

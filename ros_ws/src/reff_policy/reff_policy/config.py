@@ -196,10 +196,12 @@ KEEPING_FIELDS = ('total_steps', 'output', 'threads', 'checkpoint_every', 'tenso
 on its own: a longer finished run serves a shorter request)."""
 GROUP_METHODS = {'reward': ('reff',), 'srl': ('srl_std', 'srl_diff'), 'ngu': ('ngu',),
                  'aim': ('aim',), 'mega': ('mega', 'gcpo'), 'gcpo': ('gcpo',)}
-"""The methods whose training reads each group of settings."""
+"""The methods whose training reads each group of settings (but ``EVERY_METHOD``)."""
+EVERY_METHOD = ('reward.max_dist',)
+"""Grouped settings every method's training reads (the LiDAR's range sets the envs')."""
 LEGACY_VALUES = {'cost_coefficient': 0.1, 'sparse_bonus': 'always', 'fade_mode': 'lidar',
                  'layout_mode': 'unshrunk', 'robot_model': 'first_order',
-                 'graph_lidar': 'observed', 'join_representatives': True}
+                 'graph_lidar': 'observed', 'join_representatives': True, 'sparse_every': 25}
 """What runs stored before a field existed trained with (checkpoint.py reads them alike)."""
 
 
@@ -210,8 +212,10 @@ def _flat(settings: dict, method: str) -> dict[str, object]:
         if name in KEEPING_FIELDS:
             continue
         if name in GROUP_METHODS:
-            if method in GROUP_METHODS[name] and isinstance(value, dict):
-                flat.update({f'{name}.{key}': item for key, item in value.items()})
+            if isinstance(value, dict):
+                flat.update({f'{name}.{key}': item for key, item in value.items()
+                             if method in GROUP_METHODS[name]
+                             or f'{name}.{key}' in EVERY_METHOD})
             continue
         flat[name] = value
     if flat.get('entropy_coefficient') is None:
@@ -231,6 +235,8 @@ def run_differences(stored: dict, config: TrainConfig) -> list[str]:
         # Runs before RewardSettings kept tau, alpha and beta at the top level.
         stored['reward'] = {key: stored.pop(key) for key in ('tau', 'alpha', 'beta')
                             if key in stored}
+    # The LiDAR range was 3 m before it was a setting.
+    stored['reward'] = {'max_dist': 3.0, **stored['reward']}
     stored = {**LEGACY_VALUES, **stored}
     method = stored.get('method', config.method)
     before, wanted = _flat(stored, method), _flat(asdict(config), config.method)

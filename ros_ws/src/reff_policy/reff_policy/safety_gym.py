@@ -116,8 +116,6 @@ class SafetyGymEnv(gymnasium.Env):
         super().close()
 
 
-SAFETY_GYM_PREFIX = 'reff/Safety'
-"""How the ids of the proxies registered here begin."""
 for _name in CATEGORIES:
     _env_id = f'reff/{_name}'
     if _env_id not in gymnasium.registry:

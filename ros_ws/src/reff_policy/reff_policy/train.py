@@ -44,7 +44,7 @@ from reff_policy.ppo import bootstrap_truncated, explained_variance
 from reff_policy.ppo_update import ppo_update
 from reff_policy.rollout_buffer import RolloutBuffer
 from reff_policy.run_lock import BUSY_EXIT, RunFolderBusy, RunLock
-from reff_policy.safety_gym import SAFETY_GYM_PREFIX  # (registers reff/SafetyPointButton1-v0)
+import reff_policy.safety_gym  # noqa: F401  (registers reff/SafetyPointButton1-v0)
 import reff_sim  # noqa: F401  (registers the envs)
 from reff_sim.intrinsic_reward_wrapper import EffectiveResistanceRewardVectorWrapper
 
@@ -75,9 +75,9 @@ def make_envs(config: TrainConfig, baseline: Baseline | None = None
     """
     def make() -> gymnasium.Env:
         if config.gym_env:
-            # The Safety-Gymnasium proxies follow our tasks' rules, their cost included.
+            # Our ids (the tasks, the Safety-Gymnasium proxies) follow our rules, the cost too.
             options = ({'cost_coefficient': config.cost_coefficient}
-                       if config.gym_env.startswith(SAFETY_GYM_PREFIX) else {})
+                       if config.gym_env.startswith('reff/') else {})
             env = gymnasium.wrappers.RescaleAction(
                 gymnasium.make(config.gym_env, **options), -1.0, 1.0)
             return gymnasium.wrappers.RecordEpisodeStatistics(env)
@@ -227,16 +227,24 @@ class Trainer:
         return path
 
     def resume(self) -> bool:
-        """Continue from the run folder's checkpoint if there is one."""
+        """Continue from the run folder's checkpoint if there is one.
+
+        ValueError if the folder's checkpoint or final policy was trained with other
+        settings: resuming would mix two settings in one run, or train over a finished one.
+        """
         path = self.folder / 'checkpoint.pt'
+        for kept in (path, self.folder / 'final.pt'):
+            if not kept.is_file():
+                continue
+            stored = json.loads(load_checkpoint(kept)[2].get('config') or '{}')
+            differences = run_differences(stored, self.config)
+            if differences:
+                raise ValueError(f'{kept} was trained with other settings ('
+                                 f'{"; ".join(differences)}): resume it with its own, or '
+                                 'train into another --output')
         if not path.is_file():
             return False
         model, _, extra = load_checkpoint(path)
-        differences = run_differences(json.loads(extra.get('config') or '{}'), self.config)
-        if differences:
-            raise ValueError(f'{self.folder} holds a run with other settings ('
-                             f'{"; ".join(differences)}): resume it with its own, or train '
-                             'into another --output')
         self.model.load_state_dict(model.state_dict())
         self.optimizer.load_state_dict(extra['optimizer'])
         self.update, self.global_step = int(extra['update']), int(extra['global_step'])

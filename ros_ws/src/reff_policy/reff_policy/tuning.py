@@ -135,8 +135,14 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             # The = form: a one-word value ('--no-tensorboard') would read as an option.
             options = f'{args.train_args} {knob.option} {value:g}' if knob else args.train_args
-            benchmark.main(['--methods', method, *common, f'--train-args={options.strip()}',
-                            '--runs', str(runs), '--output', str(folder)])
+            code = benchmark.main(['--methods', method, *common,
+                                   f'--train-args={options.strip()}', '--runs', str(runs),
+                                   '--output', str(folder)])
+            if code != 0:
+                # A point refused (its runs trained with other settings): nothing is chosen.
+                print(f'reff_tune: grid point {name} stopped (exit {code}); best.json and the '
+                      'report are left as they were', file=sys.stderr)
+                return code
             result = json.loads((folder / 'results.json').read_text())[args.task][method]
             rows.append((method, knob.option if knob else '', value, result))
             if result['checkpoints'] == len(args.seeds):
