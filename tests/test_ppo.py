@@ -367,6 +367,10 @@ def test_a_run_evaluation_is_cached_by_the_checkpoints_digest(tmp_path, monkeypa
                         lambda path, episodes: calls.append(path.read_bytes()) or {
                             'success': [len(calls)]})
     assert benchmark.evaluation_of(folder, 3) == {'success': [1]}
+    # The per-step values are kept to 6 significant digits, the same returned as cached.
+    assert benchmark.kept_records({'success': [True], 'value': [-2.4631564617156982],
+                                   'resistance': [0.582293775540157, math.inf]}) == {
+        'success': [True], 'value': [-2.46316], 'resistance': [0.582294, math.inf]}
     with gzip.open(folder / 'evaluation_3.json.gz', 'rt') as stream:
         assert json.load(stream)['checkpoint_sha256'] == hashlib.sha256(
             b'weights one').hexdigest()

@@ -191,12 +191,26 @@ def train_grid(grid: list[tuple[str, str, int]], args: argparse.Namespace) -> No
                         item, True)
 
 
+PER_STEP_DIGITS = 6
+"""Significant digits the cache keeps of the per-step records (the value V and R_eff pairs of
+the Spearman correlation): 6 cut a 2M-step run's cache from ~2.4 to ~0.95 MB and move the
+correlation by under 1e-7 (navigation2 runs of results/nine_2M/cost_1)."""
+
+
+def kept_records(records: dict[str, list]) -> dict[str, list]:
+    """Return the records as the cache keeps them: per-step values to PER_STEP_DIGITS."""
+    rounded = {key: [float(f'{x:.{PER_STEP_DIGITS}g}') for x in records[key]]
+               for key in ('value', 'resistance') if key in records}
+    return {**records, **rounded}
+
+
 def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
     """Return ``reff_evaluate``'s records of the run's final.pt, cached beside it.
 
-    The cache (``evaluation_<episodes>.json.gz``, gzip: the per-step values make it large)
-    names the SHA-256 of the checkpoint it evaluated, so it holds across clones (where file
-    times are checkout times) and a retrained run is evaluated afresh. A plain
+    The cache (``evaluation_<episodes>.json.gz``, gzip: the per-step values make it large;
+    :func:`kept_records`) names the SHA-256 of the checkpoint it evaluated, so it holds
+    across clones (where file times are checkout times) and a retrained run is evaluated
+    afresh. A plain
     ``evaluation_<episodes>.json`` is read too: with the digest, or from before it (the bare
     records) while it is newer than the checkpoint.
     """
@@ -215,7 +229,8 @@ def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
         if ('records' not in stored and path == plain
                 and path.stat().st_mtime >= checkpoint.stat().st_mtime):
             return stored
-    records = evaluate_checkpoint(checkpoint, episodes)
+    # Returned as kept, so that a report made now and one made from the cache agree.
+    records = kept_records(evaluate_checkpoint(checkpoint, episodes))
     # mtime=0: the same records give the same bytes.
     with gzip.GzipFile(cache, 'wb', mtime=0) as stream:
         stream.write(json.dumps({'checkpoint_sha256': digest, 'episodes': episodes,
