@@ -60,10 +60,11 @@ sample-bag: $(RUNTIME_STAMP)
 	  --output reports/sample_navigation1
 
 # One tuning budget for every method (docs/training.md): the same grid of bonus weights on
-# navigation1, 2 seeds x 1M steps, in the paper's setting (the cost in full). Resumable.
-TUNING = results/tuning_cost1_1M
+# navigation1, 2 seeds x 1.5M steps (where PPO's training success rises with the cost in
+# full), in the paper's setting. Resumable.
+TUNING = results/tuning_cost1_1.5M
 tuning: $(STAMP)
-	$(VENV)/bin/reff_tune --task navigation1 --seeds 1 2 --total-steps 1000000 --output $(TUNING)
+	$(VENV)/bin/reff_tune --task navigation1 --seeds 1 2 --total-steps 1500000 --output $(TUNING)
 
 # The paper's nine tasks (docs/training.md): ppo, ppo_ent and reff on all nine, then the six
 # other baselines on the level-2 tasks; each method at its value from `make tuning` (refused
