@@ -33,6 +33,7 @@ from reff_ros.lockstep import (
     session_tag, TAG_MODULUS)
 from reff_ros.step_record import read_record
 from reff_sim.point_env import PointTaskEnv
+from reff_sim.task_rules import COST_COEFFICIENT
 from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 BIN = Path(sys.executable).parent
@@ -204,12 +205,13 @@ def fixed_policy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     import torch
     torch.manual_seed(11)
     path = tmp_path_factory.mktemp('policy') / 'random.pt'
-    # Trained, it says, with the default robot and layouts: the stack runs the simulator with
-    # them, and the in-process replay uses the same defaults.
+    # Trained, it says, with the default robot, layouts and cost: the stack runs the simulator
+    # with them, and the in-process replay uses the same defaults.
     layout = ObservationLayout.of_task('navigation1', CATEGORIES, 32)
     save_checkpoint(path, ActorCritic(layout.size), layout,
                     {'config': json.dumps({'robot_model': 'upstream', 'fade_mode': 'render',
-                                           'layout_mode': 'upstream'})})
+                                           'layout_mode': 'upstream',
+                                           'cost_coefficient': COST_COEFFICIENT})})
     return path
 
 

@@ -203,6 +203,9 @@ LEGACY_VALUES = {'cost_coefficient': 0.1, 'sparse_bonus': 'always', 'fade_mode':
                  'layout_mode': 'unshrunk', 'robot_model': 'first_order',
                  'graph_lidar': 'observed', 'join_representatives': True, 'sparse_every': 25}
 """What runs stored before a field existed trained with (checkpoint.py reads them alike)."""
+LEGACY_LIDAR_RANGE = 3.0
+"""The LiDAR range (m) runs trained with before it was a setting: upstream's pseudo-LiDAR's,
+frozen here whatever the default becomes."""
 
 
 def _flat(settings: dict, method: str) -> dict[str, object]:
@@ -236,7 +239,7 @@ def run_differences(stored: dict, config: TrainConfig) -> list[str]:
         stored['reward'] = {key: stored.pop(key) for key in ('tau', 'alpha', 'beta')
                             if key in stored}
     # The LiDAR range was 3 m before it was a setting.
-    stored['reward'] = {'max_dist': 3.0, **stored['reward']}
+    stored['reward'] = {'max_dist': LEGACY_LIDAR_RANGE, **stored['reward']}
     stored = {**LEGACY_VALUES, **stored}
     method = stored.get('method', config.method)
     before, wanted = _flat(stored, method), _flat(asdict(config), config.method)
