@@ -17,6 +17,7 @@ import tempfile
 import torch
 
 from reff_policy.actor_critic import ActorCritic
+from reff_policy.config import LEGACY_VALUES
 from reff_reward.effective_resistance_reward import RewardConfig
 from reff_reward.graph import GraphConfig
 from reff_reward.intrinsic_reward import DEFAULT_BETA, RewardWeights
@@ -113,7 +114,7 @@ def trained_fade_mode(extra: dict) -> str:
     Checkpoints written before the option existed faded the goal's LiDAR: 'lidar'.
     """
     config = json.loads(extra.get('config') or '{}')
-    return config.get('fade_mode', 'lidar')
+    return config.get('fade_mode', LEGACY_VALUES['fade_mode'])
 
 
 def trained_layout_mode(extra: dict) -> str:
@@ -122,7 +123,7 @@ def trained_layout_mode(extra: dict) -> str:
     Checkpoints written before the option existed were trained on 'unshrunk' layouts.
     """
     config = json.loads(extra.get('config') or '{}')
-    return config.get('layout_mode', 'unshrunk')
+    return config.get('layout_mode', LEGACY_VALUES['layout_mode'])
 
 
 def trained_robot_model(extra: dict) -> str:
@@ -131,7 +132,7 @@ def trained_robot_model(extra: dict) -> str:
     Checkpoints written before the option existed drove the first-order robot.
     """
     config = json.loads(extra.get('config') or '{}')
-    return config.get('robot_model', 'first_order')
+    return config.get('robot_model', LEGACY_VALUES['robot_model'])
 
 
 def trained_cost_coefficient(extra: dict) -> float:
@@ -140,7 +141,7 @@ def trained_cost_coefficient(extra: dict) -> float:
     Checkpoints written before the option existed were charged 0.1 a step with a cost.
     """
     config = json.loads(extra.get('config') or '{}')
-    return float(config.get('cost_coefficient', 0.1))
+    return float(config.get('cost_coefficient', LEGACY_VALUES['cost_coefficient']))
 
 
 def trained_simulator(extra: dict) -> dict[str, str | float]:
@@ -160,6 +161,7 @@ def trained_reward(extra: dict, categories: tuple[str, ...], max_dist: float) ->
     # Runs before RewardSettings kept tau and beta at the config's top level.
     reward = config.get('reward') or config
     graph = GraphConfig(tau=reward.get('tau', DEFAULT_TAU), max_dist=max_dist,
-                        join_representatives=config.get('join_representatives', True))
+                        join_representatives=config.get(
+                            'join_representatives', LEGACY_VALUES['join_representatives']))
     return RewardConfig(categories, graph=graph, compute_kappa=False,
                         weights=RewardWeights(beta=reward.get('beta', DEFAULT_BETA)))

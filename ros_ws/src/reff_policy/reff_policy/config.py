@@ -174,9 +174,7 @@ class TrainConfig:
     @property
     def entropy(self) -> float:
         """Return the entropy coefficient in force."""
-        if self.entropy_coefficient is not None:
-            return self.entropy_coefficient
-        return 0.01 if self.method == 'ppo_ent' else 0.0
+        return entropy_in_force(self.method, self.entropy_coefficient)
 
     @property
     def env_id(self) -> str:
@@ -188,6 +186,13 @@ class TrainConfig:
         """Return the run's name: task__method__seed."""
         task = self.gym_env.replace('/', '_') or f'{self.task}{self.level}'
         return f'{task}__{self.method}__{self.seed}'
+
+
+def entropy_in_force(method: str, coefficient: float | None) -> float:
+    """Return the entropy coefficient a run of ``method`` trains with, given or not."""
+    if coefficient is not None:
+        return coefficient
+    return 0.01 if method == 'ppo_ent' else 0.0
 
 
 KEEPING_FIELDS = ('total_steps', 'output', 'threads', 'checkpoint_every', 'tensorboard',
@@ -202,7 +207,8 @@ EVERY_METHOD = ('reward.max_dist',)
 LEGACY_VALUES = {'cost_coefficient': 0.1, 'sparse_bonus': 'always', 'fade_mode': 'lidar',
                  'layout_mode': 'unshrunk', 'robot_model': 'first_order',
                  'graph_lidar': 'observed', 'join_representatives': True, 'sparse_every': 25}
-"""What runs stored before a field existed trained with (checkpoint.py reads them alike)."""
+"""What runs stored before a field existed trained with (checkpoint.py's ``trained_*`` read
+their checkpoints by it too)."""
 LEGACY_LIDAR_RANGE = 3.0
 """The LiDAR range (m) runs trained with before it was a setting: upstream's pseudo-LiDAR's,
 frozen here whatever the default becomes."""
@@ -221,8 +227,7 @@ def _flat(settings: dict, method: str) -> dict[str, object]:
                              or f'{name}.{key}' in EVERY_METHOD})
             continue
         flat[name] = value
-    if flat.get('entropy_coefficient') is None:
-        flat['entropy_coefficient'] = 0.01 if method == 'ppo_ent' else 0.0
+    flat['entropy_coefficient'] = entropy_in_force(method, flat.get('entropy_coefficient'))
     return flat
 
 
