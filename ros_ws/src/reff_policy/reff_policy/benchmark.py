@@ -73,18 +73,17 @@ def requested_config(task: str, method: str, seed: int, args: argparse.Namespace
     return config_from_arguments(TrainConfig, vars(options))
 
 
-def settings_differences(grid: list[tuple[str, str, int]], args: argparse.Namespace
+def settings_differences(requested: dict[tuple[str, str, int], TrainConfig], runs: Path
                          ) -> list[str]:
-    """Return a line per run in ``--runs`` (finished or resumable) trained otherwise.
+    """Return a line per run in ``runs`` (finished or resumable) trained otherwise than asked.
 
     A grid that reused such a run would report it under settings it did not train with,
     and one that resumed it would mix two settings in one run. Both the final policy and
     the checkpoint are read; one that cannot be read is named too.
     """
     lines = []
-    for item in grid:
-        folder = run_folder(args.runs, *item)
-        requested = requested_config(*item, args)
+    for item, config in requested.items():
+        folder = run_folder(runs, *item)
         for name in ('final.pt', 'checkpoint.pt'):
             if not (folder / name).is_file():
                 continue
@@ -93,7 +92,7 @@ def settings_differences(grid: list[tuple[str, str, int]], args: argparse.Namesp
             except Exception as error:  # whatever torch.load raises is reported
                 lines.append(f'{folder} ({name}): cannot be read: {error}')
                 continue
-            differences = run_differences(stored, requested)
+            differences = run_differences(stored, config)
             if differences:
                 lines.append(f'{folder} ({name}): {"; ".join(differences)}')
     return lines
@@ -570,15 +569,14 @@ def main(argv: list[str] | None = None) -> int:
     args.output.mkdir(parents=True, exist_ok=True)
     grid = [(t, m, s) for t in args.tasks for m in args.methods for s in args.seeds]
     try:
-        for item in grid:
-            requested_config(*item, args)
+        requested = {item: requested_config(*item, args) for item in grid}
     except SystemExit:
         print('reff_benchmark: --train-args or --method-args hold an option reff_train does '
               'not take (above)', file=sys.stderr)
         return 2
     except ValueError as error:
         parser.error(f'--train-args or --method-args: {error}')
-    differing = settings_differences(grid, args)
+    differing = settings_differences(requested, args.runs)
     if differing:
         print('reff_benchmark: runs in ' + str(args.runs) + ' were trained with other settings '
               '(stored -> asked); give this grid another --runs, or ask for theirs:\n  '
