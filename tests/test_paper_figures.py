@@ -322,6 +322,9 @@ def test_a_tuning_outcome_gives_each_finished_methods_value(tmp_path):
     assert tuned_method_args(best, ['ppo', 'reff']) == ['reff=--alpha 2.5']
     with pytest.raises(ValueError, match='the tuning of aim, srl_std has points'):
         tuned_method_args(best, ['reff', 'srl_std', 'aim'])
+    # A method the outcome never tuned (a reff_tune of other methods wrote it) has no value.
+    with pytest.raises(ValueError, match='no value for gcpo, ngu'):
+        tuned_method_args(best, ['ppo', 'reff', 'ngu', 'gcpo'])
     (tmp_path / 'other.json').write_text('{"task": "navigation1"}')
     with pytest.raises(ValueError, match='not a reff_tune best.json'):
         tuned_method_args(tmp_path / 'other.json', ['reff'])

@@ -2,14 +2,17 @@
 
 import argparse
 import json
+import math
 from pathlib import Path
+import shutil
 
 import pytest
 import torch
 
 from reff_policy import benchmark
 from reff_policy.config import METHODS, parser_for, TrainConfig
-from reff_policy.tuning import best_point, grid_values, Knob, KNOBS, main, method_args, point_name
+from reff_policy.tuning import (best_point, grid_values, Knob, KNOBS, main, method_args, past_edge,
+                                point_name)
 
 
 def test_every_method_but_plain_ppo_has_a_knob_that_reff_train_takes():
@@ -40,6 +43,21 @@ def test_the_best_point_is_the_most_successful_then_the_quickest_then_the_defaul
     assert best_point({0.0625: failing[0.25], 0.25: failing[4.0]}, 1.0) == 0.25
 
 
+def test_a_best_on_the_grids_edge_extends_it_by_the_grids_own_step():
+    alpha = Knob('--alpha', 10.0, '')
+    grid = grid_values(alpha)
+    assert past_edge(alpha, grid, 40.0) == 160.0
+    assert past_edge(alpha, grid, 2.5) == 0.625
+    assert past_edge(alpha, grid, 10.0) is None
+    assert past_edge(alpha, [5.0, 20.0], 20.0, (0.5, 2.0)) == 80.0
+    assert past_edge(alpha, [10.0], 10.0, (1.0,)) is None
+    # A probability stops at its ceiling: from 1 nowhere, from 0.4 to 1 and no further.
+    mega = Knob('--p', 0.1, '', ceiling=1.0)
+    assert past_edge(mega, [0.0625, 0.25, 1.0], 1.0) is None
+    assert past_edge(mega, [0.025, 0.1, 0.4], 0.4) == 1.0
+    assert past_edge(mega, [0.0625, 0.25, 1.0], 0.0625) == 0.015625
+
+
 def test_the_knobs_start_from_reff_trains_own_defaults():
     config = TrainConfig()
     assert KNOBS['reff'].default == config.reward.alpha
@@ -68,31 +86,39 @@ def test_method_args_reach_only_their_method_after_the_common_options(tmp_path):
 
 def test_a_tiny_grid_trains_each_value_and_carries_the_best_forward(tmp_path):
     small = '--num-envs 2 --rollout-steps 64 --minibatch-size 64 --max-episode-steps 60'
-    assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',
-                 '--factors', '0.5', '2', '--total-steps', '128', '--episodes', '2',
-                 '--train-args', small, '--output', str(tmp_path)]) == 0
-    for alpha in (5.0, 20.0):
+    grid = ['--task', 'navigation0', '--methods', 'reff', '--seeds', '1', '--factors', '0.5',
+            '2', '--edge-steps', '1', '--total-steps', '128', '--episodes', '2']
+    assert main([*grid, '--train-args', small, '--output', str(tmp_path)]) == 0
+    trained = sorted(float(p.name.rpartition('_')[2]) for p in tmp_path.glob('reff__alpha_*'))
+    # Two points have a best on an edge whichever wins: one more past it, the grid's step out.
+    assert len(trained) == 3 and {5.0, 20.0} < set(trained)
+    assert trained[0] == 1.25 or trained[2] == 80.0
+    for alpha in trained:
         run = tmp_path / point_name('reff', alpha) / 'runs' / 'navigation0__reff__1'
         config = json.loads(torch.load(run / 'final.pt', weights_only=True)['extra']['config'])
         assert (config['reward']['alpha'], config['num_envs']) == (alpha, 2)
     best = json.loads((tmp_path / 'best.json').read_text())
-    assert set(best['best']) == {'reff'} and best['best']['reff'] in (5.0, 20.0)
+    assert set(best['best']) == {'reff'} and best['best']['reff'] in trained
     assert best['method_args'] == [f"reff=--alpha {best['best']['reff']:g}"]
+    assert best['edge_steps'] == 1 and best['incomplete'] == []
     report = (tmp_path / 'report.md').read_text()
-    assert report.count('| reff | --alpha |') == 2
+    assert report.count('| reff | --alpha |') == 3
     assert report.count('| yes |') == 1
     # Asked for other settings than its runs', the tuning stops and chooses nothing.
     chosen = (tmp_path / 'best.json').read_text()
-    assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',
-                 '--factors', '0.5', '2', '--total-steps', '128', '--episodes', '2',
-                 '--train-args', small + ' --cost-coefficient 0.1', '--no-train',
+    assert main([*grid, '--train-args', small + ' --cost-coefficient 0.1', '--no-train',
                  '--output', str(tmp_path)]) == 2
     assert (tmp_path / 'best.json').read_text() == chosen
     # Reported again without training: the same choice; a value never trained is named.
     again = tmp_path / 'again'
-    assert main(['--task', 'navigation0', '--methods', 'reff', '--seeds', '1',
-                 '--factors', '0.5', '2', '--total-steps', '128', '--episodes', '2',
-                 '--no-train', '--output', str(again)]) == 0
+    assert main([*grid, '--no-train', '--output', str(again)]) == 0
     assert json.loads((again / 'best.json').read_text())['incomplete'] == [
         'reff__alpha_5', 'reff__alpha_20']
     assert 'no value chosen' in (again / 'report.md').read_text()
+    # Without its edge's extension trained, no value is chosen either.
+    (tmp_path / 'best.json').unlink()
+    edge = max(trained, key=lambda v: abs(math.log(v / 10.0)))
+    shutil.rmtree(tmp_path / point_name('reff', edge))
+    assert main([*grid, '--train-args', small, '--no-train', '--output', str(tmp_path)]) == 0
+    outcome = json.loads((tmp_path / 'best.json').read_text())
+    assert outcome['best'] == {} and outcome['incomplete'] == [point_name('reff', edge)]

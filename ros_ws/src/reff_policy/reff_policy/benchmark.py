@@ -101,8 +101,8 @@ def settings_differences(requested: dict[tuple[str, str, int], TrainConfig], run
 def tuned_method_args(best: Path, methods: list[str]) -> list[str]:
     """Return the ``METHOD='OPTIONS'`` items of a reff_tune ``best.json`` for ``methods``.
 
-    :raises ValueError: if the file is not a tuning outcome, or one of ``methods`` has
-        grid points not trained yet (its best is not known).
+    :raises ValueError: if the file is not a tuning outcome, or one of ``methods`` but plain
+        ppo has grid points not trained yet or no tuning in it (its best is not known).
     """
     try:
         outcome = json.loads(best.read_text())
@@ -115,7 +115,14 @@ def tuned_method_args(best: Path, methods: list[str]) -> list[str]:
     if unfinished:
         raise ValueError(f'--tuned {best}: the tuning of {", ".join(unfinished)} has points '
                          'not trained yet (reff_tune lists them in "incomplete")')
-    return [item for item in items if item.partition('=')[0] in methods]
+    # Plain ppo has no knob; any other method absent from the outcome was never tuned there
+    # (a reff_tune of other methods wrote it), and its default would pass for a tuned value.
+    chosen = [item for item in items if item.partition('=')[0] in methods]
+    untuned = sorted(set(methods) - {'ppo'} - {item.partition('=')[0] for item in chosen})
+    if untuned:
+        raise ValueError(f'--tuned {best}: no value for {", ".join(untuned)} (reff_tune '
+                         '--no-train over every method gathers the finished tunings)')
+    return chosen
 
 
 def method_options(args: argparse.Namespace) -> dict[str, list[str]]:

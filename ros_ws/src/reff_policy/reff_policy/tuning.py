@@ -7,8 +7,10 @@ on one task and the same seeds and budget for all, through ``reff_benchmark``'s 
 (an interrupted grid continues; finished runs are reused). The best value of each
 method, by mean success over the seeds and then the median episode length, is written
 to ``<output>/best.json`` with the ``reff_benchmark --method-args`` that carries it
-forward, and ``<output>/report.md`` tabulates the whole grid. No method gets a value
-outside the grid, and no method gets more runs than another.
+forward, and ``<output>/report.md`` tabulates the whole grid. A best at the grid's edge
+says only that the optimum may lie beyond it, so the grid then goes one factor further on
+that side, up to ``--edge-steps`` times; the rule is the same for every method, and no
+method gets a value outside its grid so extended.
 """
 
 import argparse
@@ -73,6 +75,33 @@ def grid_values(knob: Knob, factors: tuple[float, ...] = FACTORS) -> list[float]
     return [float(f'{v:.6g}') for v in values]
 
 
+EDGE_STEPS = 2
+"""How many times a best at the grid's edge extends the grid one factor further."""
+
+
+def past_edge(knob: Knob, values: list[float], best: float,
+              factors: tuple[float, ...] = FACTORS) -> float | None:
+    """Return the next value beyond the grid's edge where ``best`` lies on it, else None.
+
+    The step is the grid's own spacing at that edge (x4 for the factors 1/4, 1, 4); upward
+    it stops at a ceiling, so a probability already at 1 goes no further.
+    """
+    ordered, steps = sorted(values), sorted(factors)
+    if len(ordered) < 2 or len(steps) < 2:
+        return None
+    if best == ordered[-1]:
+        if knob.ceiling is not None and best >= knob.ceiling:
+            return None
+        value = best * steps[-1] / steps[-2]
+        if knob.ceiling is not None:
+            value = min(value, knob.ceiling)
+    elif best == ordered[0]:
+        value = best * steps[0] / steps[1]
+    else:
+        return None
+    return float(f'{value:.6g}')
+
+
 def point_name(method: str, value: float) -> str:
     """Return the runs folder name of one grid point, e.g. 'reff__alpha_2.5'."""
     return f'{method}__{KNOBS[method].option.lstrip("-").replace("-", "_")}_{value:g}'
@@ -109,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
                         help='more reff_train options for every run (before the knob); one '
                              'option alone needs the = form, --train-args=--no-tensorboard')
     parser.add_argument('--output', type=Path, default=Path('results/tuning'))
+    parser.add_argument('--edge-steps', type=int, default=EDGE_STEPS,
+                        help="times a best at the grid's edge extends it one factor further")
     parser.add_argument('--no-train', action='store_true',
                         help='train nothing: report the grid points that have finished')
     args = parser.parse_args(argv)
@@ -123,42 +154,63 @@ def main(argv: list[str] | None = None) -> int:
     for method in args.methods:
         knob = KNOBS.get(method)
         values = (sorted(set(grid_values(knob, tuple(args.factors)))) if knob else [None])
-        points = {}
-        for value in values:
+        points: dict[float | None, dict] = {}
+        pending = list(values)
+        extensions = 0
+        while pending:
+            value = pending.pop(0)
             name = point_name(method, value) if knob else method
-            folder = args.output / name
-            runs = folder / 'runs'
-            done = [s for s in args.seeds if benchmark.finished(
-                benchmark.run_folder(runs, args.task, method, s), args.total_steps)]
-            if args.no_train and not done:
-                incomplete.append(name)
-                continue
-            # The = form: a one-word value ('--no-tensorboard') would read as an option.
-            options = f'{args.train_args} {knob.option} {value:g}' if knob else args.train_args
-            code = benchmark.main(['--methods', method, *common,
-                                   f'--train-args={options.strip()}', '--runs', str(runs),
-                                   '--output', str(folder)])
-            if code != 0:
+            result = grid_point(args, common, method, knob, value)
+            if isinstance(result, int):
                 # A point refused (its runs trained with other settings): nothing is chosen.
-                print(f'reff_tune: grid point {name} stopped (exit {code}); best.json and the '
-                      'report are left as they were', file=sys.stderr)
-                return code
-            result = json.loads((folder / 'results.json').read_text())[args.task][method]
-            rows.append((method, knob.option if knob else '', value, result))
-            if result['checkpoints'] == len(args.seeds):
-                points[value] = result
-            else:
+                print(f'reff_tune: grid point {name} stopped (exit {result}); best.json and '
+                      'the report are left as they were', file=sys.stderr)
+                return result
+            if result is None or result['checkpoints'] != len(args.seeds):
                 incomplete.append(name)
-        # Chosen only from a whole grid: every value with every seed.
-        if knob and len(points) == len(values):
-            best[method] = best_point(points, knob.default)
+            if result is not None:
+                rows.append((method, knob.option if knob else '', value, result))
+                if result['checkpoints'] == len(args.seeds):
+                    points[value] = result
+            # Chosen only from a whole grid: every value with every seed.
+            if knob and not pending and len(points) == len(values):
+                chosen = best_point(points, knob.default)
+                further = past_edge(knob, values, chosen, tuple(args.factors))
+                if further is not None and extensions < args.edge_steps:
+                    extensions += 1
+                    values.append(further)
+                    pending.append(further)
+                else:
+                    best[method] = chosen
     (args.output / 'best.json').write_text(json.dumps(
         {'task': args.task, 'seeds': args.seeds, 'total_steps': args.total_steps,
-         'factors': args.factors, 'best': best, 'method_args': method_args(best),
-         'incomplete': incomplete}, indent=2))
+         'factors': args.factors, 'edge_steps': args.edge_steps, 'best': best,
+         'method_args': method_args(best), 'incomplete': incomplete}, indent=2))
     (args.output / 'report.md').write_text(report(args, rows, best, incomplete))
     print((args.output / 'report.md').read_text())
     return 0
+
+
+def grid_point(args: argparse.Namespace, common: list[str], method: str, knob: Knob | None,
+               value: float | None) -> dict | int | None:
+    """Train (or with ``--no-train`` only report) one grid point through reff_benchmark.
+
+    Return its result over the seeds, None where nothing of it has finished and nothing is
+    to be trained, or reff_benchmark's exit status where it refused.
+    """
+    folder = args.output / (point_name(method, value) if knob else method)
+    runs = folder / 'runs'
+    done = [s for s in args.seeds if benchmark.finished(
+        benchmark.run_folder(runs, args.task, method, s), args.total_steps)]
+    if args.no_train and not done:
+        return None
+    # The = form: a one-word value ('--no-tensorboard') would read as an option.
+    options = f'{args.train_args} {knob.option} {value:g}' if knob else args.train_args
+    code = benchmark.main(['--methods', method, *common, f'--train-args={options.strip()}',
+                           '--runs', str(runs), '--output', str(folder)])
+    if code != 0:
+        return code
+    return json.loads((folder / 'results.json').read_text())[args.task][method]
 
 
 def report(args: argparse.Namespace, rows: list[tuple[str, str, float | None, dict]],
@@ -166,8 +218,9 @@ def report(args: argparse.Namespace, rows: list[tuple[str, str, float | None, di
     """Return the grid's table and the values taken forward, as markdown."""
     lines = [f'# Tuning grid: {args.task}, seeds {", ".join(map(str, args.seeds))}, '
              f'{args.total_steps:,} steps a run, {args.episodes} evaluation episodes a run\n',
-             f'Each knob at {", ".join(f"{f:g}" for f in args.factors)} x its default; the best '
-             'by mean success, then median timesteps (`reff_tune`).\n',
+             f'Each knob at {", ".join(f"{f:g}" for f in args.factors)} x its default, and one '
+             f'factor further past an edge where the best lies on it (up to {args.edge_steps} '
+             'times); the best by mean success, then median timesteps (`reff_tune`).\n',
              '| method | option | value | chosen | success % | median timesteps (p25; p75) | '
              'per seed (success / median) |', '|---|---|---|---|---|---|---|']
     for method, option, value, result in rows:
