@@ -261,8 +261,34 @@ def test_runtime_table_reads_the_same_from_its_medians(tmp_path):
     assert runtime_ratios(medians) == {'ppo': 1.0, 'reff': 1.25}
     table = runtime_table('navigation1', ['ppo', 'reff'], seeds, tmp_path)
     assert table == ('| method | s per iteration | in its module | / ppo |\n|---|---|---|---|\n'
-                     '| ppo | 2.0 | 0.10 | 1.00x |\n| reff | 2.5 | 0.10 | 1.25x |\n')
+                     '| ppo | 2.00 | 0.10 | 1.00x |\n| reff | 2.50 | 0.10 | 1.25x |\n')
     assert runtime_table('navigation1', ['ppo', 'reff'], seeds, tmp_path, medians) == table
+
+
+def test_runtimes_compare_only_runs_trained_on_one_machine(tmp_path):
+    from reff_policy.actor_critic import ActorCritic
+    from reff_policy.benchmark import same_machine_seeds
+    from reff_policy.checkpoint import ObservationLayout, save_checkpoint
+
+    layout = ObservationLayout(task='navigation', categories=('goal',), num_bins=4, level=1)
+    machines = {('ppo', 1): ['a'], ('ppo', 2): ['b'], ('ppo', 3): None, ('reff', 1): ['a'],
+                ('reff', 2): ['a', 'b'], ('reff', 3): ['a']}
+    for (method, seed), trained in machines.items():
+        folder = tmp_path / f'navigation1__{method}__{seed}'
+        folder.mkdir()
+        extra = {} if trained is None else {'machines': trained}
+        save_checkpoint(folder / 'final.pt', ActorCritic(layout.size, 2, hidden=4), layout, extra)
+    seeds = {'ppo': [1, 2, 3], 'reff': [1, 2, 3]}
+    kept, note = same_machine_seeds('navigation1', ['ppo', 'reff'], seeds, tmp_path)
+    # Machine a trained three whole runs; b one, the unrecorded one, and reff 2 both.
+    assert kept == {'ppo': [1], 'reff': [1, 3]}
+    assert note == ('3 of 6 runs, those trained on one machine (boot a); left out, trained '
+                    'elsewhere: ppo seed 2, ppo seed 3, reff seed 2')
+    # Runs from before machines were kept count as one, as the tables treated them.
+    assert same_machine_seeds('navigation1', ['ppo'], {'ppo': [3]}, tmp_path) == (
+        {'ppo': [3]}, '')
+    assert same_machine_seeds('navigation1', ['reff'], {'reff': [2]}, tmp_path) == (
+        {'reff': []}, 'every run trained on more than one machine')
 
 
 def test_table_4s_ratio_stands_beside_the_papers_when_measured():

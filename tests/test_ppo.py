@@ -14,7 +14,8 @@ import pytest
 import torch
 
 from reff_policy.actor_critic import ActorCritic
-from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
+from reff_policy.checkpoint import (
+    load_checkpoint, ObservationLayout, save_checkpoint, this_machine)
 from reff_policy.config import run_differences, TrainConfig
 from reff_policy.ppo import (
     bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
@@ -139,9 +140,11 @@ def test_one_seed_makes_a_short_run_repeat_exactly(tmp_path, method):
         other.model.actor.weight, first.model.actor.weight)
 
 
-def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
+def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path, monkeypatch):
     trainer = Trainer(tiny(tmp_path, 'reff', total_steps=256), quiet=True)
     metrics = trainer.run()
+    here = this_machine()
+    assert here and load_checkpoint(trainer.folder / 'final.pt')[2]['machines'] == [here]
     assert metrics['intrinsic_per_step'] != 0.0
     # Resumed with settings other than its own, the run is refused and left as it was.
     with pytest.raises(ValueError,
@@ -155,12 +158,15 @@ def test_reff_trains_on_r_int_and_a_run_resumes(tmp_path):
     with pytest.raises(ValueError, match=r'final\.pt was trained with other settings'):
         Trainer(tiny(lone.parent, 'reff', total_steps=512, cost_coefficient=0.1),
                 quiet=True).resume()
+    # Resumed on another machine, the run records both (its runtimes compare with neither).
+    monkeypatch.setattr('reff_policy.train.this_machine', lambda: 'elsewhere')
     resumed = Trainer(tiny(tmp_path, 'reff', total_steps=512, threads=1), quiet=True)
     assert resumed.resume() and resumed.update == 2 and resumed.global_step == 256
     resumed.run()
     assert resumed.update == 4
     model, layout, extra = load_checkpoint(resumed.folder / 'final.pt')
     assert layout.categories == ('goal', 'hazards', 'vases') and extra['global_step'] == 512
+    assert extra['machines'] == [here, 'elsewhere']
     # TensorBoard holds every update of both legs, at its global step, equal to the CSV.
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 

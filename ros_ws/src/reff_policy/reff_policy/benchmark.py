@@ -26,7 +26,7 @@ import warnings
 
 import numpy as np
 
-from reff_policy.checkpoint import load_checkpoint
+from reff_policy.checkpoint import load_checkpoint, trained_machines
 from reff_policy.config import (
     config_from_arguments, METHODS, parser_for, run_differences, TrainConfig)
 from reff_policy.evaluate import (
@@ -310,6 +310,43 @@ def runtime_medians(task: str, methods: list[str], seeds: dict[str, list[int]],
     return medians
 
 
+def same_machine_seeds(task: str, methods: list[str], seeds: dict[str, list[int]],
+                       runs: Path) -> tuple[dict[str, list[int]], str]:
+    """Return each method's seeds trained on the machine that trained most of the runs.
+
+    Seconds per iteration on two machines do not compare (a grid resumed in another
+    session may run several times faster or slower), so the runtime table keeps to one
+    machine: the one with most of the task's runs, whole runs only (one trained on two is
+    left out). Runs from before machines were recorded count as one machine, as the
+    tables treated them then. Also return a sentence on what that leaves out ('' if
+    nothing).
+    """
+    trained: dict[tuple[str, int], str | None] = {}
+    for method in methods:
+        for seed in seeds[method]:
+            final = run_folder(runs, task, method, seed) / 'final.pt'
+            machines = trained_machines(load_checkpoint(final)[2]) if final.is_file() else []
+            trained[method, seed] = (machines[0] if len(set(machines)) == 1 else
+                                     'unrecorded' if not machines else None)
+    counts: dict[str, int] = {}
+    for machine in trained.values():
+        if machine is not None:
+            counts[machine] = counts.get(machine, 0) + 1
+    if not counts:
+        return dict.fromkeys(methods, []), 'every run trained on more than one machine'
+    # Most runs first; among equals the recorded machine, so that the choice is stable.
+    chosen = max(counts, key=lambda m: (counts[m], m != 'unrecorded', m))
+    kept = {method: [s for s in seeds[method] if trained[method, s] == chosen]
+            for method in methods}
+    left = [f'{m} seed {s}' for (m, s), machine in trained.items() if machine != chosen]
+    if not left:
+        return kept, ''
+    where = ('before machines were recorded' if chosen == 'unrecorded'
+             else f'on one machine (boot {chosen[:8]})')
+    return kept, (f'{len(trained) - len(left)} of {len(trained)} runs, those trained {where}; '
+                  f'left out, trained elsewhere: {", ".join(left)}')
+
+
 def runtime_ratios(medians: dict[str, tuple[float, float]]) -> dict[str, float | None]:
     """Return each method's seconds per iteration over ppo's (None without a ppo run)."""
     if 'ppo' not in medians:
@@ -323,7 +360,8 @@ def runtime_table(task: str, methods: list[str], seeds: dict[str, list[int]],
 
     The median over iterations (the first left out) and seeds; the module column
     is the part spent in the method's own reward and networks (``bonus_seconds``).
-    Runs trained at different times on a shared machine compare only roughly;
+    Runs trained at different times on a shared machine compare only roughly, and runs on
+    different machines not at all (the report passes those of one, :func:`same_machine_seeds`);
     ``bench/bench_baselines.py`` measures them side by side. ``medians``: those of
     :func:`runtime_medians`, when the caller has them.
     """
@@ -333,7 +371,7 @@ def runtime_table(task: str, methods: list[str], seeds: dict[str, list[int]],
     ratios = runtime_ratios(medians)
     for method, (seconds, module) in medians.items():
         ratio = '-' if ratios[method] is None else f'{ratios[method]:.2f}x'
-        lines.append(f'| {method} | {seconds:.1f} | {module:.2f} | {ratio} |')
+        lines.append(f'| {method} | {seconds:.2f} | {module:.2f} | {ratio} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -638,10 +676,13 @@ def main(argv: list[str] | None = None) -> int:
         folder = args.output / task
         folder.mkdir(exist_ok=True)
         curves = learning_curves(task, methods, seeds_of, args.runs, args.output)
-        medians = runtime_medians(task, methods, seeds_of, args.runs)
+        timed, left_out = same_machine_seeds(task, methods, seeds_of, args.runs)
+        timed_methods = [m for m in methods if timed[m]]
+        medians = runtime_medians(task, timed_methods, timed, args.runs)
+        where = f' ({left_out})' if left_out else ''
         report += [f'## {task}\n', markdown_table(results), '', per_seed_table(results),
-                   '', 'Runtime per training iteration (from the runs):', '',
-                   runtime_table(task, methods, seeds_of, args.runs, medians),
+                   '', f'Runtime per training iteration (from the runs{where}):', '',
+                   runtime_table(task, timed_methods, timed, args.runs, medians),
                    f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')

@@ -108,6 +108,24 @@ def load_checkpoint(path: Path) -> tuple[ActorCritic, ObservationLayout, dict]:
     return model, layout, payload.get('extra', {})
 
 
+def this_machine() -> str:
+    """Return an identity of the machine this process runs on, for comparing runtimes.
+
+    The kernel's boot id: machines here share host names and CPU names, and each session
+    boots afresh, so two runs with one boot id trained on the same machine.
+    """
+    try:
+        return Path('/proc/sys/kernel/random/boot_id').read_text().strip()
+    except OSError:
+        import platform
+        return platform.node()
+
+
+def trained_machines(extra: dict) -> list[str]:
+    """Return the machines a run trained on, in order (empty: from before they were kept)."""
+    return [str(m) for m in extra.get('machines') or []]
+
+
 def trained_fade_mode(extra: dict) -> str:
     """Return the ``fade_mode`` a checkpoint was trained with (from its stored config).
 

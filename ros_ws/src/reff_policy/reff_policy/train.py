@@ -37,7 +37,8 @@ from reff_policy.actor_critic import ActorCritic
 from reff_policy.baselines import Baseline, make_baseline
 from reff_policy.baselines.goal_wrappers import BehaviourGoalWrapper, PositionInfo
 from reff_policy.baselines.transitions import TransitionRecorder
-from reff_policy.checkpoint import load_checkpoint, ObservationLayout, save_checkpoint
+from reff_policy.checkpoint import (
+    load_checkpoint, ObservationLayout, save_checkpoint, this_machine, trained_machines)
 from reff_policy.config import (
     BASELINES, config_from_arguments, parser_for, run_differences, TrainConfig)
 from reff_policy.ppo import bootstrap_truncated, explained_variance
@@ -211,13 +212,16 @@ class Trainer:
         self.global_step = 0
         self.episodes = 0
         self.pretraining: dict[str, float] = {}
+        self.machines = [this_machine()]
+        """The machines the run trained on: runtimes compare only within one."""
 
     # ------------------------------------------------------------ checkpoints
     def save(self, name: str = 'checkpoint.pt', optimizer: bool = True) -> Path:
         """Write the model, counters and (for resuming) the optimiser atomically."""
         path = self.folder / name
         extra = {'config': json.dumps(asdict(self.config)), 'update': self.update,
-                 'global_step': self.global_step, 'episodes': self.episodes}
+                 'global_step': self.global_step, 'episodes': self.episodes,
+                 'machines': self.machines}
         if optimizer:
             extra['optimizer'] = self.optimizer.state_dict()
             if self.baseline is not None and self.baseline.anchor is not None \
@@ -249,6 +253,10 @@ class Trainer:
         self.optimizer.load_state_dict(extra['optimizer'])
         self.update, self.global_step = int(extra['update']), int(extra['global_step'])
         self.episodes = int(extra['episodes'])
+        # Unrecorded ones (a checkpoint from before machines were kept) count as another.
+        self.machines = trained_machines(extra) or ['unrecorded']
+        if self.machines[-1] != this_machine():
+            self.machines.append(this_machine())
         if 'anchor' in extra and self.baseline is not None and self.baseline.anchor is not None:
             self.baseline.anchor.restore(extra['anchor'], self.model)
         seed_everything(self.config.seed + self.update)
