@@ -271,24 +271,33 @@ def test_runtimes_compare_only_runs_trained_on_one_machine(tmp_path):
     from reff_policy.checkpoint import ObservationLayout, save_checkpoint
 
     layout = ObservationLayout(task='navigation', categories=('goal',), num_bins=4, level=1)
-    machines = {('ppo', 1): ['a'], ('ppo', 2): ['b'], ('ppo', 3): None, ('reff', 1): ['a'],
-                ('reff', 2): ['a', 'b'], ('reff', 3): ['a']}
+    machines = {('ppo', 1): ['a'], ('ppo', 2): ['b'], ('ppo', 3): None, ('reff', 1): ['b'],
+                ('reff', 2): ['a', 'b'], ('reff', 3): ['b'], ('reff', 4): ['c'],
+                ('reff', 5): ['c'], ('reff', 6): ['c'], ('reff', 7): None}
     for (method, seed), trained in machines.items():
         folder = tmp_path / f'navigation1__{method}__{seed}'
         folder.mkdir()
         extra = {} if trained is None else {'machines': trained}
         save_checkpoint(folder / 'final.pt', ActorCritic(layout.size, 2, hidden=4), layout, extra)
-    seeds = {'ppo': [1, 2, 3], 'reff': [1, 2, 3]}
+    seeds = {'ppo': [1, 2, 3], 'reff': [1, 2, 3, 4, 5, 6, 7]}
     kept, note = same_machine_seeds('navigation1', ['ppo', 'reff'], seeds, tmp_path)
-    # Machine a trained three whole runs; b one, the unrecorded one, and reff 2 both.
-    assert kept == {'ppo': [1], 'reff': [1, 3]}
-    assert note == ('3 of 6 runs, those trained on one machine (boot a); left out, trained '
-                    'elsewhere: ppo seed 2, ppo seed 3, reff seed 2')
-    # Runs from before machines were kept count as one, as the tables treated them.
-    assert same_machine_seeds('navigation1', ['ppo'], {'ppo': [3]}, tmp_path) == (
-        {'ppo': [3]}, '')
+    # c trained the most runs but no ppo to divide by; b has ppo and reff, a ppo alone.
+    assert kept == {'ppo': [2], 'reff': [1, 3]}
+    assert note == ('3 of 10 runs, those trained on one machine (boot b); left out: ppo seed 1 '
+                    '(another machine), ppo seed 3 (machine not recorded), reff seed 2 (trained '
+                    'on several machines), reff seed 4 (another machine), reff seed 5 (another '
+                    'machine), reff seed 6 (another machine), reff seed 7 (machine not '
+                    'recorded)')
+    # Where no run has a machine, all are kept, as the tables kept them, with a caveat.
+    assert same_machine_seeds('navigation1', ['ppo', 'reff'], {'ppo': [3], 'reff': [2, 7]},
+                              tmp_path) == (
+        {'ppo': [3], 'reff': [7]}, 'machines not recorded (runs from before they were kept): '
+        'these compare only roughly; left out, trained on several: reff seed 2')
     assert same_machine_seeds('navigation1', ['reff'], {'reff': [2]}, tmp_path) == (
         {'reff': []}, 'every run trained on more than one machine')
+    # One machine's runs alone: nothing to say.
+    assert same_machine_seeds('navigation1', ['reff'], {'reff': [4, 5]}, tmp_path) == (
+        {'reff': [4, 5]}, '')
 
 
 def test_table_4s_ratio_stands_beside_the_papers_when_measured():

@@ -51,6 +51,12 @@ def test_a_best_on_the_grids_edge_extends_it_by_the_grids_own_step():
     assert past_edge(alpha, grid, 10.0) is None
     assert past_edge(alpha, [5.0, 20.0], 20.0, (0.5, 2.0)) == 80.0
     assert past_edge(alpha, [10.0], 10.0, (1.0,)) is None
+    # A factor given twice is one grid point, and no step of x1.
+    assert past_edge(alpha, [2.5, 10.0, 10.0], 2.5, (0.25, 1.0, 1.0)) == 0.625
+    with pytest.raises(SystemExit):
+        main(['--factors', '1', '1', '4', '--no-train', '--output', 'unused'])
+    with pytest.raises(SystemExit):
+        main(['--factors', '0', '1', '--no-train', '--output', 'unused'])
     # A probability stops at its ceiling: from 1 nowhere, from 0.4 to 1 and no further.
     mega = Knob('--p', 0.1, '', ceiling=1.0)
     assert past_edge(mega, [0.0625, 0.25, 1.0], 1.0) is None
@@ -101,6 +107,10 @@ def test_a_tiny_grid_trains_each_value_and_carries_the_best_forward(tmp_path):
     assert set(best['best']) == {'reff'} and best['best']['reff'] in trained
     assert best['method_args'] == [f"reff=--alpha {best['best']['reff']:g}"]
     assert best['edge_steps'] == 1 and best['incomplete'] == []
+    # A best still on an edge once the one extension is spent is named as such.
+    edge = past_edge(KNOBS['reff'], trained, best['best']['reff'], (0.5, 2.0)) is not None
+    assert best['at_edge'] == (['reff'] if edge else [])
+    assert ('Chosen at the edge of the grid' in (tmp_path / 'report.md').read_text()) == edge
     report = (tmp_path / 'report.md').read_text()
     assert report.count('| reff | --alpha |') == 3
     assert report.count('| yes |') == 1

@@ -310,41 +310,55 @@ def runtime_medians(task: str, methods: list[str], seeds: dict[str, list[int]],
     return medians
 
 
+UNRECORDED, SEVERAL = 'unrecorded', 'several'
+"""How :func:`same_machine_seeds` marks a run without a machine, and one trained on more."""
+
+
 def same_machine_seeds(task: str, methods: list[str], seeds: dict[str, list[int]],
                        runs: Path) -> tuple[dict[str, list[int]], str]:
-    """Return each method's seeds trained on the machine that trained most of the runs.
+    """Return each method's seeds trained on one machine, the one that best covers the task.
 
     Seconds per iteration on two machines do not compare (a grid resumed in another
     session may run several times faster or slower), so the runtime table keeps to one
-    machine: the one with most of the task's runs, whole runs only (one trained on two is
-    left out). Runs from before machines were recorded count as one machine, as the
-    tables treated them then. Also return a sentence on what that leaves out ('' if
-    nothing).
+    machine, whole runs only: the one with a ppo run to divide by, then the most methods,
+    then the most runs. Runs without a recorded machine (from before machines were kept)
+    are left out beside a recorded one; where no run has one they are all kept, as the
+    tables kept them then, and the sentence says they compare only roughly. Also return
+    that sentence, naming what was left out ('' where nothing was and all is recorded).
     """
-    trained: dict[tuple[str, int], str | None] = {}
+    trained: dict[tuple[str, int], str] = {}
     for method in methods:
         for seed in seeds[method]:
             final = run_folder(runs, task, method, seed) / 'final.pt'
             machines = trained_machines(load_checkpoint(final)[2]) if final.is_file() else []
             trained[method, seed] = (machines[0] if len(set(machines)) == 1 else
-                                     'unrecorded' if not machines else None)
-    counts: dict[str, int] = {}
-    for machine in trained.values():
-        if machine is not None:
-            counts[machine] = counts.get(machine, 0) + 1
-    if not counts:
-        return dict.fromkeys(methods, []), 'every run trained on more than one machine'
-    # Most runs first; among equals the recorded machine, so that the choice is stable.
-    chosen = max(counts, key=lambda m: (counts[m], m != 'unrecorded', m))
+                                     UNRECORDED if not machines else SEVERAL)
+    recorded = {m for m in trained.values() if m not in (UNRECORDED, SEVERAL)}
+    if not recorded:
+        kept = {method: [s for s in seeds[method] if trained[method, s] == UNRECORDED]
+                for method in methods}
+        several = [f'{m} seed {s}' for (m, s), machine in trained.items() if machine == SEVERAL]
+        if not any(kept.values()):
+            return kept, 'every run trained on more than one machine'
+        note = ('machines not recorded (runs from before they were kept): these compare only '
+                'roughly')
+        return kept, note + (f'; left out, trained on several: {", ".join(several)}'
+                             if several else '')
+
+    def coverage(machine: str) -> tuple:
+        on = {m for (m, _), where in trained.items() if where == machine}
+        return ('ppo' in on, len(on), sum(w == machine for w in trained.values()), machine)
+
+    chosen = max(recorded, key=coverage)
     kept = {method: [s for s in seeds[method] if trained[method, s] == chosen]
             for method in methods}
-    left = [f'{m} seed {s}' for (m, s), machine in trained.items() if machine != chosen]
+    why = {UNRECORDED: 'machine not recorded', SEVERAL: 'trained on several machines'}
+    left = [f'{m} seed {s} ({why.get(machine, "another machine")})'
+            for (m, s), machine in trained.items() if machine != chosen]
     if not left:
         return kept, ''
-    where = ('before machines were recorded' if chosen == 'unrecorded'
-             else f'on one machine (boot {chosen[:8]})')
-    return kept, (f'{len(trained) - len(left)} of {len(trained)} runs, those trained {where}; '
-                  f'left out, trained elsewhere: {", ".join(left)}')
+    return kept, (f'{len(trained) - len(left)} of {len(trained)} runs, those trained on one '
+                  f'machine (boot {chosen[:8]}); left out: {", ".join(left)}')
 
 
 def runtime_ratios(medians: dict[str, tuple[float, float]]) -> dict[str, float | None]:

@@ -86,7 +86,7 @@ def past_edge(knob: Knob, values: list[float], best: float,
     The step is the grid's own spacing at that edge (x4 for the factors 1/4, 1, 4); upward
     it stops at a ceiling, so a probability already at 1 goes no further.
     """
-    ordered, steps = sorted(values), sorted(factors)
+    ordered, steps = sorted(set(values)), sorted(set(factors))
     if len(ordered) < 2 or len(steps) < 2:
         return None
     if best == ordered[-1]:
@@ -143,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--no-train', action='store_true',
                         help='train nothing: report the grid points that have finished')
     args = parser.parse_args(argv)
+    if min(args.factors) <= 0 or len(set(args.factors)) != len(args.factors):
+        parser.error('--factors takes distinct positive factors')
     args.output.mkdir(parents=True, exist_ok=True)
     common = ['--tasks', args.task, '--seeds', *map(str, args.seeds), '--total-steps',
               str(args.total_steps), '--episodes', str(args.episodes), '--jobs', str(args.jobs)]
@@ -150,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         common.append('--no-train')
     rows: list[tuple[str, str, float | None, dict]] = []
     best: dict[str, float] = {}
+    at_edge: list[str] = []
     incomplete: list[str] = []
     for method in args.methods:
         knob = KNOBS.get(method)
@@ -182,11 +185,15 @@ def main(argv: list[str] | None = None) -> int:
                     pending.append(further)
                 else:
                     best[method] = chosen
+                    if further is not None:
+                        # The extensions spent, the optimum may still lie further out.
+                        at_edge.append(method)
     (args.output / 'best.json').write_text(json.dumps(
         {'task': args.task, 'seeds': args.seeds, 'total_steps': args.total_steps,
          'factors': args.factors, 'edge_steps': args.edge_steps, 'best': best,
-         'method_args': method_args(best), 'incomplete': incomplete}, indent=2))
-    (args.output / 'report.md').write_text(report(args, rows, best, incomplete))
+         'method_args': method_args(best), 'at_edge': at_edge, 'incomplete': incomplete},
+        indent=2))
+    (args.output / 'report.md').write_text(report(args, rows, best, incomplete, at_edge))
     print((args.output / 'report.md').read_text())
     return 0
 
@@ -214,7 +221,7 @@ def grid_point(args: argparse.Namespace, common: list[str], method: str, knob: K
 
 
 def report(args: argparse.Namespace, rows: list[tuple[str, str, float | None, dict]],
-           best: dict[str, float], incomplete: list[str]) -> str:
+           best: dict[str, float], incomplete: list[str], at_edge: list[str]) -> str:
     """Return the grid's table and the values taken forward, as markdown."""
     lines = [f'# Tuning grid: {args.task}, seeds {", ".join(map(str, args.seeds))}, '
              f'{args.total_steps:,} steps a run, {args.episodes} evaluation episodes a run\n',
@@ -235,6 +242,10 @@ def report(args: argparse.Namespace, rows: list[tuple[str, str, float | None, di
     if incomplete:
         lines += ['', 'Not finished, so no value chosen for their method: ' + ', '.join(incomplete)
                   + '.']
+    if at_edge:
+        lines += ['', 'Chosen at the edge of the grid once its extensions were spent (a better '
+                  'value may lie further out): ' + ', '.join(
+                      f'{m} {best[m]:g}' for m in at_edge) + '.']
     if best:
         items = ' '.join(shlex.quote(a) for a in method_args(best))
         lines += ['', 'Taken forward: `reff_benchmark --method-args ' + items + ' ...`', '',
