@@ -288,13 +288,13 @@ def test_runtimes_compare_only_runs_trained_on_one_machine(tmp_path):
                     'on several machines), reff seed 4 (another machine), reff seed 5 (another '
                     'machine), reff seed 6 (another machine), reff seed 7 (machine not '
                     'recorded)')
-    # Where no run has a machine, all are kept, as the tables kept them, with a caveat.
+    # Where no run has a machine, none is compared: a grid's runs come from several sessions.
     assert same_machine_seeds('navigation1', ['ppo', 'reff'], {'ppo': [3], 'reff': [2, 7]},
                               tmp_path) == (
-        {'ppo': [3], 'reff': [7]}, 'machines not recorded (runs from before they were kept): '
-        'these compare only roughly; left out, trained on several: reff seed 2')
+        {'ppo': [], 'reff': []}, 'no run with its machine recorded (runs from before they were '
+        'kept), so none is compared')
     assert same_machine_seeds('navigation1', ['reff'], {'reff': [2]}, tmp_path) == (
-        {'reff': []}, 'every run trained on more than one machine')
+        {'reff': []}, 'every run trained on several machines, so none is compared')
     # One machine's runs alone: nothing to say.
     assert same_machine_seeds('navigation1', ['reff'], {'reff': [4, 5]}, tmp_path) == (
         {'reff': [4, 5]}, '')

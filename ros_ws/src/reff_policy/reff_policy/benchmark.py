@@ -322,9 +322,8 @@ def same_machine_seeds(task: str, methods: list[str], seeds: dict[str, list[int]
     session may run several times faster or slower), so the runtime table keeps to one
     machine, whole runs only: the one with a ppo run to divide by, then the most methods,
     then the most runs. Runs without a recorded machine (from before machines were kept)
-    are left out beside a recorded one; where no run has one they are all kept, as the
-    tables kept them then, and the sentence says they compare only roughly. Also return
-    that sentence, naming what was left out ('' where nothing was and all is recorded).
+    are left out, since a grid's runs come from several sessions. Also return a sentence
+    naming what was left out ('' where nothing was).
     """
     trained: dict[tuple[str, int], str] = {}
     for method in methods:
@@ -335,15 +334,9 @@ def same_machine_seeds(task: str, methods: list[str], seeds: dict[str, list[int]
                                      UNRECORDED if not machines else SEVERAL)
     recorded = {m for m in trained.values() if m not in (UNRECORDED, SEVERAL)}
     if not recorded:
-        kept = {method: [s for s in seeds[method] if trained[method, s] == UNRECORDED]
-                for method in methods}
-        several = [f'{m} seed {s}' for (m, s), machine in trained.items() if machine == SEVERAL]
-        if not any(kept.values()):
-            return kept, 'every run trained on more than one machine'
-        note = ('machines not recorded (runs from before they were kept): these compare only '
-                'roughly')
-        return kept, note + (f'; left out, trained on several: {", ".join(several)}'
-                             if several else '')
+        why = ('no run with its machine recorded (runs from before they were kept)'
+               if UNRECORDED in trained.values() else 'every run trained on several machines')
+        return dict.fromkeys(methods, []), why + ', so none is compared'
 
     def coverage(machine: str) -> tuple:
         on = {m for (m, _), where in trained.items() if where == machine}
@@ -696,7 +689,8 @@ def main(argv: list[str] | None = None) -> int:
         where = f' ({left_out})' if left_out else ''
         report += [f'## {task}\n', markdown_table(results), '', per_seed_table(results),
                    '', f'Runtime per training iteration (from the runs{where}):', '',
-                   runtime_table(task, timed_methods, timed, args.runs, medians),
+                   runtime_table(task, timed_methods, timed, args.runs, medians)
+                   if timed_methods else '',
                    f'![curves]({curves.name})\n']
         for path in figures(results, raw, folder):
             report.append(f'![{path.stem}]({task}/{path.name})\n')
