@@ -61,7 +61,8 @@ sample-bag: $(RUNTIME_STAMP)
 
 # One tuning budget for every method (docs/training.md): the same grid of bonus weights on
 # navigation1, 2 seeds x 1.5M steps (where PPO's training success rises with the cost in
-# full), in the paper's setting. Resumable.
+# full), in the paper's setting; a best on the grid's edge extends it a step (x4), twice at
+# most. Resumable.
 TUNING = results/tuning_cost1_1.5M
 tuning: $(STAMP)
 	$(VENV)/bin/reff_tune --task navigation1 --seeds 1 2 --total-steps 1500000 --output $(TUNING)
