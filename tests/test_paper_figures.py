@@ -337,6 +337,14 @@ def test_figures_2_to_4_have_a_panel_per_family_in_the_papers_order(tmp_path):
     assert bars['navigation']['ppo'] == [(0, 91.0, 20.0, 25.0), (2, 91.0, 20.0, 25.0)]
     assert family_bars(summaries, 'success_rate', None, None)['fading']['ppo'][0] == (
         0, 99.5, 0.0, 0.0)
+    # Each seed's figure, where kept per seed, is a dot on its method's bar.
+    from reff_policy.evaluate import seed_points
+
+    summaries['navigation2']['reff']['per_seed'] = {
+        '1': {'success_rate': 90.0, 'timesteps_median': 80.0},
+        '2': {'success_rate': 30.0, 'timesteps_median': 1000.0}}
+    assert seed_points(summaries, 'success_rate') == {'navigation': {'reff': [(2, [90.0, 30.0])]}}
+    assert seed_points(summaries, 'normalised_reward_median') == {}
     paths = family_figures(summaries, tmp_path)
     assert [p.name for p in paths] == ['figure2_success.png', 'figure3_normalised_reward.png',
                                        'figure4_timesteps.png']

@@ -420,11 +420,31 @@ def family_bars(summary: dict[str, dict[str, dict]], key: str, low: str | None,
     return bars
 
 
+def seed_points(summary: dict[str, dict[str, dict]], key: str
+                ) -> dict[str, dict[str, list[tuple[int, list[float]]]]]:
+    """Return each seed's own figure: family -> method -> (level, the seeds' values).
+
+    Only figures kept per seed (success and median timesteps) have them; the others give
+    nothing. The spread across seeds is as much a part of a result as the bar.
+    """
+    from reff_sim.tasks import split_task_name
+
+    points: dict[str, dict[str, list[tuple[int, list[float]]]]] = {}
+    for task, results in summary.items():
+        family, level = split_task_name(task)
+        for method, figures_of in results.items():
+            values = [s[key] for s in (figures_of.get('per_seed') or {}).values() if key in s]
+            if values:
+                points.setdefault(family, {}).setdefault(method, []).append((level, values))
+    return points
+
+
 def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Path]:
     """Write Figures 2-4 as the paper draws them (:func:`family_bars`); return their paths.
 
     One panel per task family (Navigation, Building, Fading) with the levels along it, a
-    bar per method, and the 25th / 75th percentiles as ticks where the paper has them.
+    bar per method, and the 25th / 75th percentiles as ticks where the paper has them; each
+    seed's own figure is a dot on its bar (:func:`seed_points`), where it is kept.
     """
     import matplotlib
     matplotlib.use('Agg')
@@ -436,6 +456,7 @@ def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Pa
     paths = []
     for stem, key, low, high, label in FAMILY_FIGURES:
         bars = family_bars(summary, key, low, high)
+        dots = seed_points(summary, key)
         figure, axes = plt.subplots(1, len(bars), figsize=(4 * len(bars), 3.2), squeeze=False)
         for axis, (family, by_method) in zip(axes[0], bars.items()):
             levels = sorted({bar[0] for series in by_method.values() for bar in series})
@@ -445,9 +466,14 @@ def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Pa
                 error = [[b[2] for b in series], [b[3] for b in series]] if low else None
                 axis.bar([b[0] + offset for b in series], [b[1] for b in series], width,
                          yerr=error, capsize=2, label=method, color=colours(index % 10))
+                for level, values in dots.get(family, {}).get(method, []):
+                    axis.scatter([level + offset] * len(values), values, s=9, color='black',
+                                 zorder=3)
             axis.set_title(family.capitalize())
             axis.set_xticks(levels, [f'level {v}' for v in levels])
             axis.set_ylabel(label)
+        if dots:
+            axes[0][-1].scatter([], [], s=9, color='black', label='a seed')
         axes[0][-1].legend(fontsize='small')
         figure.tight_layout()
         paths.append(folder / f'{stem}.png')
