@@ -345,6 +345,12 @@ def test_figures_2_to_4_have_a_panel_per_family_in_the_papers_order(tmp_path):
         '2': {'success_rate': 30.0, 'timesteps_median': 1000.0}}
     assert seed_points(summaries, 'success_rate') == {'navigation': {'reff': [(2, [90.0, 30.0])]}}
     assert seed_points(summaries, 'normalised_reward_median') == {}
+    # The paper's stated figure, where it states one: reff's success (section 5.1, Tables
+    # 6-7); PPO's bars it only plots.
+    from reff_policy.evaluate import paper_points
+
+    assert paper_points(summaries, 'success_rate') == {
+        'navigation': {'reff': [(2, 55.5), (0, 99.9)]}, 'fading': {'reff': [(2, 61.1), (0, 99.9)]}}
     paths = family_figures(summaries, tmp_path)
     assert [p.name for p in paths] == ['figure2_success.png', 'figure3_normalised_reward.png',
                                        'figure4_timesteps.png']

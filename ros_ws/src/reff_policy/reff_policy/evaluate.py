@@ -439,12 +439,34 @@ def seed_points(summary: dict[str, dict[str, dict]], key: str
     return points
 
 
+def paper_points(summary: dict[str, dict[str, dict]], key: str
+                 ) -> dict[str, dict[str, list[tuple[int, float]]]]:
+    """Return the paper's own figure where it states one: family -> method -> (level, value).
+
+    Most of the paper's bars are plotted only, so most have none (its text states reff's and
+    a few baselines' figures, :mod:`reff_policy.paper_figures`).
+    """
+    from reff_policy.paper_figures import paper_figure
+    from reff_sim.tasks import split_task_name
+
+    points: dict[str, dict[str, list[tuple[int, float]]]] = {}
+    for task, results in summary.items():
+        family, level = split_task_name(task)
+        for method in results:
+            figure = paper_figure(task, method, key)
+            if figure is not None and figure.value is not None:
+                points.setdefault(family, {}).setdefault(method, []).append(
+                    (level, figure.value))
+    return points
+
+
 def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Path]:
     """Write Figures 2-4 as the paper draws them (:func:`family_bars`); return their paths.
 
     One panel per task family (Navigation, Building, Fading) with the levels along it, a
     bar per method, and the 25th / 75th percentiles as ticks where the paper has them; each
-    seed's own figure is a dot on its bar (:func:`seed_points`), where it is kept.
+    seed's own figure is a dot on its bar (:func:`seed_points`), where it is kept, and the
+    paper's a cross where it states one (:func:`paper_points`).
     """
     import matplotlib
     matplotlib.use('Agg')
@@ -457,6 +479,7 @@ def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Pa
     for stem, key, low, high, label in FAMILY_FIGURES:
         bars = family_bars(summary, key, low, high)
         dots = seed_points(summary, key)
+        stated = paper_points(summary, key)
         figure, axes = plt.subplots(1, len(bars), figsize=(4 * len(bars), 3.2), squeeze=False)
         for axis, (family, by_method) in zip(axes[0], bars.items()):
             levels = sorted({bar[0] for series in by_method.values() for bar in series})
@@ -469,11 +492,16 @@ def family_figures(summary: dict[str, dict[str, dict]], folder: Path) -> list[Pa
                 for level, values in dots.get(family, {}).get(method, []):
                     axis.scatter([level + offset] * len(values), values, s=9, color='black',
                                  zorder=3)
+                for level, value in stated.get(family, {}).get(method, []):
+                    axis.scatter([level + offset], [value], s=40, marker='x', color='red',
+                                 zorder=4)
             axis.set_title(family.capitalize())
             axis.set_xticks(levels, [f'level {v}' for v in levels])
             axis.set_ylabel(label)
         if dots:
             axes[0][-1].scatter([], [], s=9, color='black', label='a seed')
+        if stated:
+            axes[0][-1].scatter([], [], s=40, marker='x', color='red', label='the paper')
         axes[0][-1].legend(fontsize='small')
         figure.tight_layout()
         paths.append(folder / f'{stem}.png')
