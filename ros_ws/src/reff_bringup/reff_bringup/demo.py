@@ -172,6 +172,11 @@ class EpisodeWatcher:
         rclpy.shutdown(context=self.context)
 
 
+RECORDER_WAIT = 60.0
+"""Seconds the demo waits, before stopping the nodes, for the recorder to find cmd_vel and
+then to hold every command: the bag must have them all."""
+
+
 def _wait_for_line(path: Path, text: str, process: object, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -286,10 +291,12 @@ def run_demo(args: argparse.Namespace) -> int:
     finally:
         # cmd_vel keeps its last 1000 commands for late joiners (lockstep QoS); a very
         # short run may end before the recorder has found it, or before its history has
-        # arrived, so give it the chance (its diagnostics count what it received).
+        # arrived, so give it the chance (its diagnostics count what it received). On a
+        # machine loaded with other work both can take more than 10 s; a waiting satisfied
+        # returns at once.
         if _wait_for_line(logs / 'recorder_node.log', 'recording /cmd_vel',
-                          recorder['recorder_node'], 10.0):
-            watcher.wait_for_recorder(10.0)
+                          recorder['recorder_node'], RECORDER_WAIT):
+            watcher.wait_for_recorder(RECORDER_WAIT)
         codes = stop(nodes)
         watcher.spin(0.5)
         codes.update(stop(recorder))
