@@ -90,6 +90,15 @@ def ros_context(domain_id: int | None = None) -> Iterator[Context]:
         context.destroy()
 
 
+def past_graph_interval(rate: float = 1000.0) -> None:
+    """Wait out the reward node's graph interval (1 / ``graph_rate`` s of monotonic time).
+
+    A node builds a graph at most that often; on a fast machine the next scan can follow the
+    last output sooner, and would rightly get none.
+    """
+    time.sleep(1.5 / rate)
+
+
 def spin_until(executor: SingleThreadedExecutor, condition: Callable[[], bool],
                timeout: float = 10.0) -> bool:
     """Spin ``executor`` until ``condition()`` is true or ``timeout`` seconds pass."""

@@ -19,7 +19,7 @@ from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSetti
 from reff_reward_ros.reward_node import RewardNode
 from reff_ros import qos
 from reff_ros.conversions import ns_to_time, scan_problem
-from ros_helpers import Probe, ros_context, spin_until
+from ros_helpers import past_graph_interval, Probe, ros_context, spin_until
 
 SECOND = 1_000_000_000
 STEP = 1.0 / 64.0
@@ -171,6 +171,7 @@ def test_an_upside_down_lidar_gives_the_r_eff_of_its_flipped_scan(beams):
         outputs, nodes = [], []
         for k, scan in enumerate([upside_down, upright] * 2):
             graphs = len(node.graphs)
+            past_graph_interval()
             outputs.append(node.send(scan, SECOND + k))
             assert spin_until(node.executor, lambda: len(node.graphs) == graphs + 1)
             nodes.append(sorted((round(p.x, 9), round(p.y, 9))

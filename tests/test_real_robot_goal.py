@@ -28,7 +28,7 @@ from reff_reward.scan_set_reward import ScanReading, ScanSetReward, ScanSetSetti
 from reff_reward_ros.reward_node import RewardNode
 from reff_ros import qos
 from reff_ros.conversions import ns_to_time, odometry_pose
-from ros_helpers import fresh_domain, Probe, ros_context, spin_until
+from ros_helpers import fresh_domain, past_graph_interval, Probe, ros_context, spin_until
 
 BEAMS = 360
 # LaserScan carries float32 angles and limits: these survive the trip unchanged.
@@ -259,6 +259,7 @@ def test_a_world_fixed_goal_is_followed_through_odometry_and_r_eff_falls():
                 driver.odom(stamp, base)
                 ranges = render_scan(base)
                 graphs = len(driver.graphs)
+                past_graph_interval()
                 output = driver.scan(stamp, ranges)
                 assert output.header.stamp == ns_to_time(stamp)
                 assert spin_until(driver.executor, lambda: len(driver.graphs) == graphs + 1)
