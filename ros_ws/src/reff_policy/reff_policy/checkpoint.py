@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass
 import json
 import os
 from pathlib import Path
+import platform
 import tempfile
 
 import torch
@@ -117,7 +118,6 @@ def this_machine() -> str:
     try:
         return Path('/proc/sys/kernel/random/boot_id').read_text().strip()
     except OSError:
-        import platform
         return platform.node()
 
 
