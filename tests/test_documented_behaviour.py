@@ -175,30 +175,34 @@ def test_publish_graph_false_builds_no_graph_even_for_a_listener(clock, built):
         assert built == [] and graphs == []
 
 
+def run_prune_timer(reward: RewardNode, clock: FakeTime, seconds: float) -> None:
+    """Let ``seconds`` pass with the node's prune timer firing on time."""
+    for _ in range(round(seconds / reward_node.PRUNE_PERIOD)):
+        clock.now += reward_node.PRUNE_PERIOD
+        reward._prune_callback()
+
+
 def test_an_incomplete_set_waits_sync_timeout_then_is_dropped_and_counted(clock):
     with ros_context() as context:
         bench = Bench(context, sync_timeout=0.3)
         reward = bench.reward
         first, second = scans_of(vicinities(), 10 * SECOND)
-        # The obstacles scan at t = 0; the goal's 0.29 s later still completes the set.
+        # The obstacles scan at t = 0; the goal's 0.25 s later still completes the set.
         bench.send(first, 0)
-        clock.now += 0.29
-        reward._prune_callback()
+        run_prune_timer(reward, clock, 0.25)
         assert reward.counts['dropped'] == 0 and len(reward._groups) == 1
         bench.send(second, 1)
         assert reward.counts['processed'] == 1 and not reward._groups
         # The next set's goal scan never comes: past 0.3 s the set is dropped and counted.
         first, second = scans_of(vicinities(), 11 * SECOND)
         bench.send(first, 0)
-        clock.now += 0.31
-        reward._prune_callback()
+        run_prune_timer(reward, clock, 0.35)
         assert (reward.counts['dropped'], reward.counts['processed']) == (1, 1)
         assert dict(reward.reasons) == {'incomplete set of scans': 1}
         # The late goal scan starts a set of its own, which times out the same way.
         bench.send(second, 1)
         assert reward.counts['processed'] == 1
-        clock.now += 0.31
-        reward._prune_callback()
+        run_prune_timer(reward, clock, 0.35)
         assert reward.counts['dropped'] == 2 and not reward._groups
         # /diagnostics says so, reason and count, with every other count.
         assert spin_until(bench.executor, lambda: bench.reported().get('dropped') == '2', 3.0)
@@ -206,6 +210,22 @@ def test_an_incomplete_set_waits_sync_timeout_then_is_dropped_and_counted(clock)
         assert report['reason: incomplete set of scans'] == '2'
         assert (report['received'], report['processed'], report['invalid']) == ('4', '1', '0')
         assert bench.diagnostics[-1].status[0].message == 'incomplete set of scans: 2'
+
+
+def test_a_starved_node_keeps_a_set_whose_scans_wait_in_its_queue(clock):
+    # A loaded machine: the node does not run for 0.6 s (more than sync_timeout) after
+    # the set's first scan, while its second waits, untaken. The prune timer's first
+    # call after that finds the set pending but no older than two periods.
+    with ros_context() as context:
+        bench = Bench(context, sync_timeout=0.3)
+        reward = bench.reward
+        first, second = scans_of(vicinities(), 10 * SECOND)
+        bench.send(first, 0)
+        clock.now += 0.6
+        reward._prune_callback()
+        assert reward.counts['dropped'] == 0 and len(reward._groups) == 1
+        bench.send(second, 1)
+        assert (reward.counts['processed'], reward.counts['dropped']) == (1, 0)
 
 
 def on_the_wire(scan: LaserScan) -> LaserScan:

@@ -256,7 +256,9 @@ def test_soak_every_observation_answered_once_and_records_match_the_env(undistur
     policy = latest_status(undisturbed['diagnostics'], 'policy_node: observations')
     assert policy['dropped'] == '0', policy
     reward = latest_status(undisturbed['diagnostics'], 'reward_node: inputs')
-    assert (reward['dropped'], reward['invalid'], reward['foreign']) == ('0', '0', '0'), reward
+    # Shown whole on failure: the reasons say which path dropped a set.
+    assert (reward['dropped'], reward['invalid'], reward['foreign']) == ('0', '0', '0'), (
+        str(reward))
     assert int(reward['processed']) >= SOAK_STEPS
     assert [r['step'] for r in records[:3]] == [0, 1, 2] and records[0]['episode_start']
     assert finals >= SOAK_STEPS // EPISODE_STEPS - 1

@@ -37,9 +37,27 @@ def test_groups_expire_by_the_arrival_of_their_first_part(monkeypatch):
     now[0] = 100.4
     groups.add(2, 'other', None)
     groups.add(1, 'more', None)  # a later part does not renew the group
+    groups.add(3, 'scan', None)
     now[0] = 100.6
-    assert groups.expire(0.5) == [1]
+    assert groups.expire(0.5) == [(1, False)]
     assert groups.oldest() == 2
+    now[0] = 101.0
+    assert groups.expire(0.5) == [(2, False), (3, True)]  # 3 was complete, never taken
+
+
+def test_a_late_call_ages_groups_by_max_step_only(monkeypatch):
+    now = [0.0]
+    monkeypatch.setattr('reff_ros.stamp_groups.time.monotonic', lambda: now[0])
+    groups = StampGroups(['scan'])
+    groups.add(1, 'other', None)
+    # The node was not running for 0.6 s: the group aged 0.1 s of it.
+    now[0] = 0.6
+    assert groups.expire(0.52, max_step=0.1) == []
+    # Called on time again, it ages by the time that passed: 0.1 + 9 x 0.05 > 0.52.
+    for k in range(1, 10):
+        now[0] = 0.6 + 0.05 * k
+        assert groups.expire(0.52, max_step=0.1) == ([(1, False)] if k == 9 else []), k
+    assert len(groups) == 0
 
 
 def test_the_step_record_round_trips_exactly():

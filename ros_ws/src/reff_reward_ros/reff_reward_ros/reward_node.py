@@ -3,8 +3,8 @@ reward_node: the effective-resistance reward on LaserScan topics, simulated or r
 
 Subscribes ``scan/<category>`` (sensor_msgs/LaserScan, sensor-data QoS) for each
 name in ``categories``, groups the scans of one observation by stamp (waiting at
-most ``sync_timeout`` seconds; incomplete sets are dropped and counted), runs the
-reward core and publishes, stamped like the scans they came from:
+most ``sync_timeout`` seconds of its running time; incomplete sets are dropped and
+counted), runs the reward core and publishes, stamped like the scans they came from:
 
 | topic | type | |
 |---|---|---|
@@ -73,6 +73,11 @@ REWARD_PARAMETERS = ('tau', 'alpha', 'beta', 'max_dist')
 """The parameters that make the node's RewardSettings, in its fields' order."""
 RUNTIME_PARAMETERS = ('tau', 'alpha', 'beta')
 """Parameters applied while running (they rebuild the reward and restart r_int)."""
+PRUNE_PERIOD = 0.05
+"""Seconds between the checks for sets past ``sync_timeout``."""
+PRUNE_MAX_STEP = 2 * PRUNE_PERIOD
+"""The most a pending set ages between two checks: a check that comes later than this
+found the node not running, with the set's missing scans perhaps still queued."""
 
 
 @dataclass(frozen=True)
@@ -166,7 +171,7 @@ class RewardNode(Node):
         self._next_graph = 0.0
         self.add_on_set_parameters_callback(self._parameters_callback)
         self._warm_up()
-        self._prune_timer = self.create_timer(0.05, self._prune_callback)
+        self._prune_timer = self.create_timer(PRUNE_PERIOD, self._prune_callback)
         self._diagnostics_timer = self.create_timer(1.0, self._diagnostics_callback)
         goal = config.goal_category or 'goal_point'
         self.get_logger().info(f'listening on scan/{{{",".join(config.categories)}}}, goal from '
@@ -394,10 +399,11 @@ class RewardNode(Node):
             f'restart; r_int restarts, {dropped} pending set(s) dropped')
 
     def _prune_callback(self) -> None:
-        for stamp in self._groups.expire(self.config.sync_timeout):
+        for stamp, complete in self._groups.expire(self.config.sync_timeout, PRUNE_MAX_STEP):
             self._records.pop(stamp, None)
             self.counts['dropped'] += 1
-            self.reasons['incomplete set of scans'] += 1
+            self.reasons['no step record for the scans' if complete
+                         else 'incomplete set of scans'] += 1
         oldest = self._groups.oldest()
         for stamp in [s for s in self._records if oldest is None or s < oldest]:
             if stamp < max(self._last_stamp):

@@ -1,6 +1,7 @@
 """Messages gathered by header stamp until each stamp has every part a node needs."""
 
 from collections.abc import Hashable, Iterable
+import math
 import time
 
 
@@ -10,12 +11,15 @@ class StampGroups:
     A stamp's group is complete when it holds every part of ``needed``. Taking a group
     forgets it and every older one: the streams have moved past those stamps, so they
     can never complete; how many there were is returned for the node to count.
+
+    A group's age counts the time the node was running: see :meth:`expire`.
     """
 
     def __init__(self, needed: Iterable[Hashable]) -> None:
         self.needed = frozenset(needed)
         self._groups: dict[int, dict] = {}
-        self._arrived: dict[int, float] = {}
+        self._aged: dict[int, float] = {}  # when each group's age was last brought up to date
+        self._age: dict[int, float] = {}
 
     def __len__(self) -> int:
         return len(self._groups)
@@ -28,7 +32,8 @@ class StampGroups:
         group = self._groups.get(stamp)
         if group is None:
             group = self._groups[stamp] = {}
-            self._arrived[stamp] = time.monotonic()
+            self._aged[stamp] = time.monotonic()
+            self._age[stamp] = 0.0
         group[part] = message
         return self.needed <= group.keys()
 
@@ -40,28 +45,47 @@ class StampGroups:
     def take(self, stamp: int) -> tuple[dict, int]:
         """Remove and return ``stamp``'s group, and how many older groups were dropped."""
         group = self._groups.pop(stamp)
-        del self._arrived[stamp]
+        self._forget(stamp)
         older = [s for s in self._groups if s < stamp]
         for s in older:
             del self._groups[s]
-            del self._arrived[s]
+            self._forget(s)
         return group, len(older)
 
-    def expire(self, timeout: float) -> list[int]:
-        """Drop the groups whose first part arrived more than ``timeout`` s ago; their stamps."""
+    def expire(self, timeout: float, max_step: float = math.inf) -> list[tuple[int, bool]]:
+        """Drop the groups older than ``timeout`` s; return (stamp, complete) for each.
+
+        A complete group still pending waits for something besides its parts (the node's
+        step record).
+
+        A group ages from the arrival of its first part, by the time since the previous
+        call but at most ``max_step`` per call. The node calls this from a timer: a call
+        that comes late means the node was not running (a starved process, a long
+        callback), and the missing parts may be waiting in its queue, untaken; a late
+        call ages groups by ``max_step`` only, and the parts then come in.
+        """
         now = time.monotonic()
-        stale = [s for s, arrived in self._arrived.items() if now - arrived > timeout]
+        for s, aged in self._aged.items():
+            self._age[s] += min(now - aged, max_step)
+            self._aged[s] = now
+        stale = [s for s, age in self._age.items() if age > timeout]
+        complete = [self.is_complete(s) for s in stale]
         for s in stale:
             del self._groups[s]
-            del self._arrived[s]
-        return stale
+            self._forget(s)
+        return list(zip(stale, complete))
 
     def clear(self) -> int:
         """Drop every group; return how many there were."""
         count = len(self._groups)
         self._groups.clear()
-        self._arrived.clear()
+        self._aged.clear()
+        self._age.clear()
         return count
+
+    def _forget(self, stamp: int) -> None:
+        del self._aged[stamp]
+        del self._age[stamp]
 
     def oldest(self) -> int | None:
         """Return the oldest stamp with a group, or None."""
