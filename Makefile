@@ -83,23 +83,11 @@ nine-tasks: $(STAMP)
 
 # The appendix experiments in the same protocol (docs/training.md), each option set in a runs
 # folder of its own: A.9's tau sweep and A.12's ablation (Figure 23) on one task per family at
-# level 1, 2 seeds; A.14's dense reward (K = 1) on levels 0 and 2, 3 seeds. tau 0.10 and the
-# sparse reward are the nine-task grid's own runs.
-LEVEL1 = navigation1 building1 fading1
+# level 1, 2 seeds; A.14's dense reward (K = 1) on levels 0 and 2, 3 seeds; each beside the
+# nine-task grid's own reff runs (tau 0.10, sparse) and the paper. Resumable.
 APPENDIX = results/appendix_cost1_2M
 appendix: $(STAMP)
-	for tau in 0.08 0.09 0.11 0.12; do \
-	  $(VENV)/bin/reff_benchmark --tasks $(LEVEL1) --methods reff --seeds 1 2 \
-	    --tuned $(TUNING)/best.json --method-args "reff=--tau $$tau" \
-	    --runs $(APPENDIX)/tau_$$tau/runs --output $(APPENDIX)/tau_$$tau || exit 1; \
-	done
-	$(VENV)/bin/reff_benchmark --tasks $(LEVEL1) --methods reff --seeds 1 2 \
-	  --tuned $(TUNING)/best.json --method-args "reff=--no-join-representatives" \
-	  --runs $(APPENDIX)/no_joins/runs --output $(APPENDIX)/no_joins
-	$(VENV)/bin/reff_benchmark --tasks navigation0 building0 fading0 navigation2 building2 \
-	  fading2 --methods reff --seeds 1 2 3 --tuned $(TUNING)/best.json \
-	  --method-args "reff=--sparse-every 1" \
-	  --runs $(APPENDIX)/dense/runs --output $(APPENDIX)/dense
+	$(VENV)/bin/reff_appendix --tuned $(TUNING)/best.json --grid $(GRID)/runs --output $(APPENDIX)
 
 # The six baselines on navigation1 at their tuned values, beside ppo, ppo_ent and reff (the
 # nine-task grid's own navigation1 runs).

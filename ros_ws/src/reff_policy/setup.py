@@ -27,6 +27,7 @@ setup(
             'reff_evaluate = reff_policy.evaluate:main',
             'reff_benchmark = reff_policy.benchmark:main',
             'reff_tune = reff_policy.tuning:main',
+            'reff_appendix = reff_policy.appendix:main',
         ],
     },
 )
