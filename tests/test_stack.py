@@ -289,3 +289,30 @@ def test_online_training_over_topics_repeats_with_one_seed_under_either_executor
     start = torch.load(write_random_policy(tmp_path / 'start.pt', 'navigation', 1, 5),
                        weights_only=True)['state_dict']
     assert not all(torch.equal(start[k], single[k]) for k in start)
+
+
+HANGING_NODE = '''
+import faulthandler, signal, time
+from reff_ros.node_runner import STACK_SIGNAL
+faulthandler.register(STACK_SIGNAL, all_threads=True)
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+def stuck_in_its_clean_up():
+    while True:
+        time.sleep(0.05)
+print('up', flush=True)
+stuck_in_its_clean_up()
+'''
+
+
+def test_a_node_that_does_not_stop_prints_where_it_hangs_then_is_killed(capsys):
+    from reff_bringup.stack import NodeProcesses, stop
+    processes = NodeProcesses()
+    processes['hanging_node'] = subprocess.Popen(
+        [sys.executable, '-c', HANGING_NODE], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True)
+    assert processes['hanging_node'].stdout.readline() == 'up\n'
+    begin = time.monotonic()
+    assert stop(processes, grace=1.0) == {'hanging_node': -signal.SIGKILL}
+    assert time.monotonic() - begin < 10.0
+    assert 'hanging_node still running 1 s after the stop signal' in capsys.readouterr().err
+    assert 'stuck_in_its_clean_up' in processes['hanging_node'].stdout.read()

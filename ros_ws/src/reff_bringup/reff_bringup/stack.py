@@ -34,7 +34,7 @@ from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, trained_simulator)
 from reff_reward.reward_settings import DEFAULTS
 from reff_ros.lockstep import new_session
-from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE
+from reff_ros.node_runner import EXECUTORS, NODE_EXECUTOR, PARENT_PID_VARIABLE, STACK_SIGNAL
 from reff_sim.tasks import task_spec
 
 
@@ -235,7 +235,12 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 30.0) -> dict[st
         try:
             codes[name] = process.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            # A node already stopping ignores further signals: only SIGKILL ends a hung one.
+            # A node already stopping ignores further signals: only SIGKILL ends a hung one,
+            # once it has printed where it hangs.
+            print(f'reff_stack: {name} still running {grace:g} s after the stop signal; its '
+                  'threads:', file=sys.stderr, flush=True)
+            process.send_signal(STACK_SIGNAL)
+            time.sleep(2.0)
             process.kill()
             codes[name] = process.wait()
         except KeyboardInterrupt:

@@ -2,6 +2,7 @@
 
 from collections.abc import Callable
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -88,10 +89,16 @@ class StopRequest:
             raise KeyboardInterrupt
 
 
+STACK_SIGNAL = signal.SIGUSR1
+"""A node executable prints every thread's stack on this signal (``kill -USR1 <pid>``): a
+launcher sends it to a node that does not stop, before killing it."""
+
+
 def init_for_main(args: list[str] | None = None) -> StopRequest:
     """``rclpy.init`` for a node executable: loopback by default, our stop handling."""
     localhost_by_default()
     die_with_launcher()
+    faulthandler.register(STACK_SIGNAL, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     global _stop
     _stop = StopRequest()
