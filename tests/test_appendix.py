@@ -1,7 +1,9 @@
 """reff_appendix: each appendix arm trained in its own folder, set beside the grid and paper."""
 
 import json
+import shutil
 
+import pytest
 import torch
 
 from reff_policy import appendix, benchmark
@@ -32,6 +34,7 @@ def test_cells_and_changes_read_as_the_report_prints_them():
     assert relative_change(110.0, 100.0) == '+10.0%'
     assert relative_change(0.0092, 0.01) == '-8.0%'
     assert relative_change(1.0, 0.0) == '-'
+    assert relative_change(-0.02, -0.01) == '-100.0%'  # a negative reward falling further
 
 
 def test_a_tiny_appendix_trains_each_arm_with_its_option_and_reports_it(tmp_path, monkeypatch):
@@ -64,14 +67,27 @@ def test_a_tiny_appendix_trains_each_arm_with_its_option_and_reports_it(tmp_path
     assert config('dense', 'navigation0')['reward']['alpha'] == 40.0
     report = (out / 'report.md').read_text()
     assert report.count('| tau 0.1, sparse, Algorithm 1 (the grid) | 1 | ') == 2
+    assert "| tau 0.1, the grid's sparse reward | 1 | " in report
     assert '| tau 0.08 | 1 | ' in report and '| no joins | 1 | ' in report
     assert '| dense | 1 | ' in report and 'Without the joins: median steps ' in report
-    assert '+10% steps, -8.4% reward (A.12 text)' in report
+    assert '+10% steps, -8.4% reward (A.12 text; the levels not named)' in report
     assert '| dense (K = 1) | 100 [Table 6, dense row] | 51.5 (43; 67.75) [Table 6' in report
     # Resumed, nothing is trained again and the report is the same.
     stamps = {p: p.stat().st_mtime_ns for p in out.glob('*/runs/*/final.pt')}
     assert appendix.main(command) == 0
     assert {p: p.stat().st_mtime_ns for p in out.glob('*/runs/*/final.pt')} == stamps
     assert (out / 'report.md').read_text() == report
-    # A grid trained with other settings than asked is no reference: the appendix stops.
-    assert appendix.main([*command[:-1], f'--train-args={SMALL} --gamma 0.9', '--no-train']) == 2
+    # A grid trained with other settings than asked is no reference: the appendix stops
+    # before any arm (a fresh output has none to refuse it first).
+    other = ['--tuned', str(tuned), '--grid', str(grid), *budget,
+             f'--train-args={SMALL} --gamma 0.9']
+    assert appendix.main([*other, '--output', str(tmp_path / 'other')]) == 2
+    assert not list((tmp_path / 'other').glob('*/runs/*/final.pt'))
+    # The grid's runs are never trained here: one missing stays missing, and is said so.
+    shutil.rmtree(grid / 'navigation0__reff__1')
+    assert appendix.main([*command, '--arms', 'dense']) == 0
+    assert not (grid / 'navigation0__reff__1').exists()
+    assert "| tau 0.1, the grid's sparse reward | the grid's runs not all finished |" in (
+        out / 'report.md').read_text()
+    with pytest.raises(SystemExit):
+        appendix.main([*command[:2], '--grid', str(tmp_path / 'no_such_grid'), '--no-train'])

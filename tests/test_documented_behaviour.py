@@ -212,6 +212,19 @@ def test_an_incomplete_set_waits_sync_timeout_then_is_dropped_and_counted(clock)
         assert bench.diagnostics[-1].status[0].message == 'incomplete set of scans: 2'
 
 
+def test_scans_whose_step_record_never_comes_are_dropped_with_that_reason(clock):
+    with ros_context() as context:
+        bench = Bench(context, sync_timeout=0.3, use_step_records=True)
+        reward = bench.reward
+        for category, scan in enumerate(scans_of(vicinities(), 10 * SECOND)):
+            bench.send(scan, category)
+        run_prune_timer(reward, clock, 0.25)
+        assert reward.counts['dropped'] == 0 and reward._groups.is_complete(10 * SECOND)
+        run_prune_timer(reward, clock, 0.1)
+        assert (reward.counts['dropped'], reward.counts['processed']) == (1, 0)
+        assert dict(reward.reasons) == {'no step record for the scans': 1}
+
+
 def test_a_starved_node_keeps_a_set_whose_scans_wait_in_its_queue(clock):
     # A loaded machine: the node does not run for 0.6 s (more than sync_timeout) after
     # the set's first scan, while its second waits, untaken. The prune timer's first

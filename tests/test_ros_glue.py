@@ -23,8 +23,9 @@ def test_taking_a_group_drops_the_older_ones_and_says_how_many():
     for stamp in (5, 7, 9, 12):
         groups.add(stamp, 0, stamp)
     groups.add(9, 1, 'last')
+    groups.add(7, 1, 'complete')
     group, older = groups.take(9)
-    assert group == {0: 9, 1: 'last'} and older == 2
+    assert group == {0: 9, 1: 'last'} and older == [(5, False), (7, True)]
     assert 12 in groups and 5 not in groups and len(groups) == 1
     assert groups.clear() == 1 and len(groups) == 0 and groups.oldest() is None
 

@@ -291,28 +291,51 @@ def test_online_training_over_topics_repeats_with_one_seed_under_either_executor
     assert not all(torch.equal(start[k], single[k]) for k in start)
 
 
-HANGING_NODE = '''
-import faulthandler, signal, time
-from reff_ros.node_runner import STACK_SIGNAL
-faulthandler.register(STACK_SIGNAL, all_threads=True)
+HANGING_NODE = """
+import signal, time
+from reff_ros.node_runner import init_for_main
+init_for_main()
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 def stuck_in_its_clean_up():
     while True:
         time.sleep(0.05)
 print('up', flush=True)
 stuck_in_its_clean_up()
-'''
+"""
 
 
-def test_a_node_that_does_not_stop_prints_where_it_hangs_then_is_killed(capsys):
-    from reff_bringup.stack import NodeProcesses, stop
+def start_hanging_node() -> dict:
+    from reff_bringup.stack import NodeProcesses
     processes = NodeProcesses()
     processes['hanging_node'] = subprocess.Popen(
         [sys.executable, '-c', HANGING_NODE], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        text=True)
+        text=True, env=dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain())))
     assert processes['hanging_node'].stdout.readline() == 'up\n'
+    return processes
+
+
+def test_a_node_that_does_not_stop_prints_where_it_hangs_then_is_killed(capsys):
+    from reff_bringup.stack import stop
+    processes = start_hanging_node()
     begin = time.monotonic()
     assert stop(processes, grace=1.0) == {'hanging_node': -signal.SIGKILL}
     assert time.monotonic() - begin < 10.0
     assert 'hanging_node still running 1 s after the stop signal' in capsys.readouterr().err
+    # The node executable's own set-up (init_for_main) made it answer SIGUSR1 so.
     assert 'stuck_in_its_clean_up' in processes['hanging_node'].stdout.read()
+
+
+def test_a_second_ctrl_c_while_a_hung_node_prints_its_stacks_kills_it():
+    from reff_bringup import stack
+    processes = start_hanging_node()
+    # Ctrl-C again while stop() waits for the stacks: nothing is left running.
+    timer = threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        timer.start()
+        codes = stack.stop(processes, grace=1.0)
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
+    assert codes == {'hanging_node': -signal.SIGKILL}
+    assert processes['hanging_node'].poll() == -signal.SIGKILL

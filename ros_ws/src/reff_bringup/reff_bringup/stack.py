@@ -161,6 +161,7 @@ class NodeProcesses(dict):
         """Start empty."""
         super().__init__()
         self.ready: dict[str, threading.Event] = {}
+        self.logs: dict[str, Path] = {}
 
     def wait_ready(self, names: list[str], timeout: float) -> list[str]:
         """Wait until ``names`` are up (or exited); return those that are still not."""
@@ -188,7 +189,8 @@ def start_processes(commands: dict[str, list[str]], log_folder: Path | None = No
         sink = None
         if log_folder is not None:
             log_folder.mkdir(parents=True, exist_ok=True)
-            sink = open(log_folder / f'{name}.log', 'w', encoding='utf-8')
+            processes.logs[name] = log_folder / f'{name}.log'
+            sink = open(processes.logs[name], 'w', encoding='utf-8')
         threading.Thread(target=_forward, args=(name, processes[name].stdout, sink,
                                                 processes.ready[name]),
                          daemon=True).start()
@@ -213,6 +215,10 @@ def start_stack(commands: dict[str, list[str]], log_folder: Path | None = None,
     return start_processes({'policy_node': commands['policy_node']}, log_folder, processes)
 
 
+STACK_WAIT = 2.0
+"""Seconds a hung node has to print its threads' stacks before it is killed."""
+
+
 def stop(processes: dict[str, subprocess.Popen], grace: float = 30.0) -> dict[str, int]:
     """Stop every process, wait up to ``grace`` seconds, then kill; return exit codes.
 
@@ -221,8 +227,9 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 30.0) -> dict[st
     its handlers are installed and cleanly after; its code then reads 0 as a clean stop
     would. The grace is long because a node that is stopping is not hung: on a loaded
     machine, destroying three nodes and ending three interpreters that loaded torch and
-    PyBullet can take more than ten seconds. Asked to stop again while waiting (a second
-    Ctrl-C), it kills what is left.
+    PyBullet can take more than ten seconds. A node still running after it prints its
+    threads' stacks (:data:`STACK_WAIT` s at most) and is killed. Asked to stop again while
+    waiting (a second Ctrl-C), it kills what is left.
     """
     ready = getattr(processes, 'ready', {})
     starting = {n for n in processes if n in ready and not ready[n].is_set()}
@@ -237,20 +244,31 @@ def stop(processes: dict[str, subprocess.Popen], grace: float = 30.0) -> dict[st
         except subprocess.TimeoutExpired:
             # A node already stopping ignores further signals: only SIGKILL ends a hung one,
             # once it has printed where it hangs.
-            print(f'reff_stack: {name} still running {grace:g} s after the stop signal; its '
-                  'threads:', file=sys.stderr, flush=True)
-            process.send_signal(STACK_SIGNAL)
-            time.sleep(2.0)
+            where = getattr(processes, 'logs', {}).get(name)
+            print(f'reff_stack: {name} still running {grace:g} s after the stop signal: its '
+                  f"threads' stacks follow in {where or 'its [' + name + '] lines'}, then it "
+                  'is killed', file=sys.stderr, flush=True)
+            try:
+                process.send_signal(STACK_SIGNAL)
+                process.wait(timeout=STACK_WAIT)
+            except subprocess.TimeoutExpired:
+                pass
+            except KeyboardInterrupt:
+                _kill_all(processes)
             process.kill()
             codes[name] = process.wait()
         except KeyboardInterrupt:
-            for other in processes.values():
-                if other.poll() is None:
-                    other.kill()
+            _kill_all(processes)
             codes[name] = process.wait()
         if name in starting and codes[name] == -signal.SIGTERM:
             codes[name] = 0
     return codes
+
+
+def _kill_all(processes: dict[str, subprocess.Popen]) -> None:
+    for process in processes.values():
+        if process.poll() is None:
+            process.kill()
 
 
 def write_random_policy(path: Path, task: str, level: int, seed: int) -> Path:

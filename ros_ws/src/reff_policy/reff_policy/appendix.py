@@ -108,15 +108,16 @@ def cells(summary: dict) -> list[str]:
 
 
 def relative_change(mine: float, reference: float) -> str:
-    """Return ``mine`` against ``reference`` in percent, signed."""
-    return f'{100.0 * (mine - reference) / reference:+.1f}%' if reference else '-'
+    """Return ``mine`` against ``reference`` in percent of the reference's size, signed."""
+    return f'{100.0 * (mine - reference) / abs(reference):+.1f}%' if reference else '-'
 
 
 HEADER = ('| arm | seeds | success % | median steps (p25; p75) | median normalised reward '
           '(p25; p75) | success per seed |\n|---|---|---|---|---|---|')
 
 
-def arm_row(arm: Arm, results: dict, task: str) -> tuple[str, dict | None]:
+def arm_row(arm: Arm, results: dict, task: str, missing: str = 'not trained yet'
+            ) -> tuple[str, dict | None]:
     """Return an arm's row on ``task`` and its summary (None until all its seeds finished).
 
     ``results`` is the arm's results.json.
@@ -124,7 +125,7 @@ def arm_row(arm: Arm, results: dict, task: str) -> tuple[str, dict | None]:
     summary = results.get(task, {}).get('reff')
     if summary is None or seed_result(summary, arm.seeds) is None:
         done = '' if summary is None else f' ({summary["checkpoints"]} of {len(arm.seeds)})'
-        return f'| {arm.label} | not trained yet{done} | | | | |', None
+        return f'| {arm.label} | {missing}{done} | | | | |', None
     return (f'| {arm.label} | {", ".join(map(str, arm.seeds))} | ' + ' | '.join(cells(summary))
             + ' |'), summary
 
@@ -133,7 +134,7 @@ def _reference(references: dict[tuple[int, ...], tuple[Arm, dict]], arm: Arm, ta
                ) -> tuple[str, dict | None]:
     """Return the reference's row for ``arm`` on ``task`` (the same seeds pooled)."""
     reference, results = references[arm.seeds]
-    return arm_row(reference, results, task)
+    return arm_row(reference, results, task, "the grid's runs not all finished")
 
 
 def tau_section(results: dict[str, dict], references: dict) -> list[str]:
@@ -175,7 +176,8 @@ def joins_section(results: dict, references: dict) -> list[str]:
                          ' points.')
         notes = [n for n in notes_of(task) if n.metric == 'central_node_ablation']
         lines.append('The paper: ' + ('; '.join(
-            f'{n.values[0]:+g}% steps, {n.values[1]:+g}% reward ({n.source})' for n in notes)
+            f'{n.values[0]:+g}% steps, {n.values[1]:+g}% reward ({n.source}; the levels not '
+            'named)' for n in notes)
             if notes else '"the fading environment is relatively less sensitive" (A.12 text; '
             'no number)') + '.\n')
     return lines
@@ -195,7 +197,8 @@ def dense_section(results: dict, references: dict) -> list[str]:
     for task in arm.tasks:
         row, _ = arm_row(arm, results, task)
         base_row, _ = _reference(references, arm, task)
-        lines += [f'### {task}\n', HEADER, base_row.replace('(the grid)', '(K = 25, the grid)'),
+        sparse = base_row.replace('sparse, Algorithm 1 (the grid)', "the grid's sparse reward")
+        lines += [f'### {task}\n', HEADER, sparse,
                   row, '', '| the paper | success % | median steps (p25; p75) | median '
                   'normalised reward (p25; p75) |', '|---|---|---|---|',
                   f'| sparse (K = 25) | {_paper(task, "success_rate")} | '
@@ -212,7 +215,9 @@ def report(args: argparse.Namespace, results: dict[str, dict], references: dict)
     lines = ['# The appendix experiments on reff\n',
              f'Each arm: reff at the tuned values of `{args.tuned}` with one option changed, '
              f'{args.total_steps:,} steps a run, {args.episodes} evaluation episodes a seed '
-             "(section 5's protocol, the figures pooled over the seeds); the reference is the "
+             "(section 5's protocol, the figures pooled over the seeds: "
+             f'{2 * args.episodes} or {3 * args.episodes} episodes, where the paper pools 5 '
+             'seeds, 1000); the reference is the '
              f"nine-task grid's reff runs ({args.grid}). Made by `reff_appendix` (`make "
              'appendix`).\n']
     lines += tau_section(results, references)
@@ -239,17 +244,15 @@ def main(argv: list[str] | None = None) -> int:
                         help="more reff_train options for every run, the grid's own "
                              '(checked against its runs); one option alone needs the = form')
     parser.add_argument('--no-train', action='store_true',
-                        help='train nothing: report the runs that have finished')
+                        help='train nothing: report the runs that have finished (a finished '
+                             'run not yet evaluated is evaluated, its cache written beside it)')
     args = parser.parse_args(argv)
+    if not args.grid.is_dir():
+        parser.error(f"--grid {args.grid}: no such runs folder (the nine-task grid's, "
+                     'make nine-tasks)')
     args.output.mkdir(parents=True, exist_ok=True)
-    results = {}
-    for arm in ARMS:
-        train = arm.name in args.arms and not args.no_train
-        results[arm.name], code = arm_result(arm, argparse.Namespace(
-            **{**vars(args), 'no_train': not train}))
-        if code != 0:
-            print(f'reff_appendix: arm {arm.name} stopped (exit {code})', file=sys.stderr)
-            return code
+    # The references first: they train nothing, and a grid trained with other settings
+    # stops the appendix before any arm has trained.
     references = {}
     for arm in reference_arms():
         result, code = arm_result(arm, args, reference=True)
@@ -258,6 +261,17 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return code
         references[arm.seeds] = arm, result
+    results = {}
+    for arm in ARMS:
+        train = arm.name in args.arms and not args.no_train
+        results[arm.name], code = arm_result(arm, argparse.Namespace(
+            **{**vars(args), 'no_train': not train}))
+        if code != 0:
+            print(f'reff_appendix: arm {arm.name} stopped (exit {code})', file=sys.stderr)
+            return code
+    # Reported again once the arms are in: a grid run finished meanwhile is counted.
+    for arm in reference_arms():
+        references[arm.seeds] = arm, arm_result(arm, args, reference=True)[0]
     text = report(args, results, references)
     (args.output / 'report.md').write_text(text)
     print(text)

@@ -399,11 +399,7 @@ class RewardNode(Node):
             f'restart; r_int restarts, {dropped} pending set(s) dropped')
 
     def _prune_callback(self) -> None:
-        for stamp, complete in self._groups.expire(self.config.sync_timeout, PRUNE_MAX_STEP):
-            self._records.pop(stamp, None)
-            self.counts['dropped'] += 1
-            self.reasons['no step record for the scans' if complete
-                         else 'incomplete set of scans'] += 1
+        self._count_dropped(self._groups.expire(self.config.sync_timeout, PRUNE_MAX_STEP))
         oldest = self._groups.oldest()
         for stamp in [s for s in self._records if oldest is None or s < oldest]:
             if stamp < max(self._last_stamp):
@@ -427,6 +423,14 @@ class RewardNode(Node):
         self._diagnostics_publisher.publish(message)
 
     # ---------------------------------------------------------------- processing
+    def _count_dropped(self, dropped: list[tuple[int, bool]]) -> None:
+        """Count the sets dropped unprocessed: (stamp, complete) each."""
+        for stamp, complete in dropped:
+            self._records.pop(stamp, None)
+            self.counts['dropped'] += 1
+            self.reasons['no step record for the scans' if complete
+                         else 'incomplete set of scans'] += 1
+
     def _count_invalid(self, reason: str) -> None:
         self.counts['invalid'] += 1
         self.reasons[reason] += 1
@@ -447,9 +451,7 @@ class RewardNode(Node):
         scans, older = self._groups.take(stamp)
         start, extrinsic = self._records.pop(stamp, (False, None))
         self._gate.answer(stamp)
-        if older:
-            self.counts['dropped'] += older
-            self.reasons['incomplete set of scans'] += older
+        self._count_dropped(older)
         begin = time.perf_counter()
         try:
             result = self._evaluate(scans, start, stamp)

@@ -10,7 +10,7 @@ class StampGroups:
 
     A stamp's group is complete when it holds every part of ``needed``. Taking a group
     forgets it and every older one: the streams have moved past those stamps, so they
-    can never complete; how many there were is returned for the node to count.
+    can never complete; which they were is returned for the node to count.
 
     A group's age counts the time the node was running: see :meth:`expire`.
     """
@@ -42,15 +42,15 @@ class StampGroups:
         group = self._groups.get(stamp)
         return group is not None and self.needed <= group.keys()
 
-    def take(self, stamp: int) -> tuple[dict, int]:
-        """Remove and return ``stamp``'s group, and how many older groups were dropped."""
+    def take(self, stamp: int) -> tuple[dict, list[tuple[int, bool]]]:
+        """Remove and return ``stamp``'s group, and (stamp, complete) for each older one dropped.
+
+        An older group can be complete: the node was still waiting for something besides its
+        parts (its step record).
+        """
         group = self._groups.pop(stamp)
         self._forget(stamp)
-        older = [s for s in self._groups if s < stamp]
-        for s in older:
-            del self._groups[s]
-            self._forget(s)
-        return group, len(older)
+        return group, self._drop([s for s in self._groups if s < stamp])
 
     def expire(self, timeout: float, max_step: float = math.inf) -> list[tuple[int, bool]]:
         """Drop the groups older than ``timeout`` s; return (stamp, complete) for each.
@@ -68,12 +68,7 @@ class StampGroups:
         for s, aged in self._aged.items():
             self._age[s] += min(now - aged, max_step)
             self._aged[s] = now
-        stale = [s for s, age in self._age.items() if age > timeout]
-        complete = [self.is_complete(s) for s in stale]
-        for s in stale:
-            del self._groups[s]
-            self._forget(s)
-        return list(zip(stale, complete))
+        return self._drop([s for s, age in self._age.items() if age > timeout])
 
     def clear(self) -> int:
         """Drop every group; return how many there were."""
@@ -82,6 +77,13 @@ class StampGroups:
         self._aged.clear()
         self._age.clear()
         return count
+
+    def _drop(self, stamps: list[int]) -> list[tuple[int, bool]]:
+        dropped = [(s, self.is_complete(s)) for s in stamps]
+        for s in stamps:
+            del self._groups[s]
+            self._forget(s)
+        return dropped
 
     def _forget(self, stamp: int) -> None:
         del self._aged[stamp]
