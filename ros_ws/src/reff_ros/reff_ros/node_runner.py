@@ -187,6 +187,10 @@ def _spin(node: Node) -> int:
             executor.spin_once(timeout_sec=0.2)
     finally:
         stop.spinning = False
+        # As rclpy.spin leaves it: the node out of the executor before it is destroyed, so
+        # that no executor still holds its entities (and their event callbacks) then.
+        executor.remove_node(node)
+        executor.shutdown()
     return 0
 
 
