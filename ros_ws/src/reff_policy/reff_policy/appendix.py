@@ -67,14 +67,13 @@ def arm_result(arm: Arm, args: argparse.Namespace, reference: bool = False
     reff_benchmark's exit status. A reference's runs are the nine-task grid's (``make
     nine-tasks``), checked to have been trained with the same settings.
     """
+    folder = args.output / arm.name
     if reference:
-        seeds, tasks = arm.seeds, arm.tasks
-        folder, runs, options, no_train = args.output / arm.name, args.grid, [], True
+        runs, options, no_train = args.grid, [], True
     else:
-        seeds, tasks = arm.seeds, arm.tasks
-        folder, runs = args.output / arm.name, args.output / arm.name / 'runs'
-        options, no_train = ['--method-args', f'reff={arm.options}'], args.no_train
-    command = ['--tasks', *tasks, '--methods', 'reff', '--seeds', *map(str, seeds),
+        runs, options = folder / 'runs', ['--method-args', f'reff={arm.options}']
+        no_train = args.no_train
+    command = ['--tasks', *arm.tasks, '--methods', 'reff', '--seeds', *map(str, arm.seeds),
                '--total-steps', str(args.total_steps), '--episodes', str(args.episodes),
                '--jobs', str(args.jobs), '--tuned', str(args.tuned),
                f'--train-args={args.train_args}', *options,
@@ -262,16 +261,19 @@ def main(argv: list[str] | None = None) -> int:
             return code
         references[arm.seeds] = arm, result
     results = {}
+    trained = False
     for arm in ARMS:
         train = arm.name in args.arms and not args.no_train
+        trained = trained or train
         results[arm.name], code = arm_result(arm, argparse.Namespace(
             **{**vars(args), 'no_train': not train}))
         if code != 0:
             print(f'reff_appendix: arm {arm.name} stopped (exit {code})', file=sys.stderr)
             return code
-    # Reported again once the arms are in: a grid run finished meanwhile is counted.
-    for arm in reference_arms():
-        references[arm.seeds] = arm, arm_result(arm, args, reference=True)[0]
+    if trained:
+        # Reported again after the (long) training: a grid run finished meanwhile counts.
+        for arm in reference_arms():
+            references[arm.seeds] = arm, arm_result(arm, args, reference=True)[0]
     text = report(args, results, references)
     (args.output / 'report.md').write_text(text)
     print(text)
