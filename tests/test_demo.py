@@ -1,5 +1,6 @@
 """The main job, at a tiny size: `reff_demo` runs the stack, records, evaluates and draws."""
 
+import gzip
 import json
 import os
 from pathlib import Path
@@ -172,6 +173,33 @@ def test_each_shipped_checkpoint_is_a_reff_policy_of_its_task():
                  if (REPO / 'results' / grid / 'runs/navigation1__reff__1/final.pt').is_file()]
     assert shipped_checkpoint('navigation1', REPO).parts[:2] == ('results', committed[0])
     assert shipped_checkpoint('navigation1', REPO / 'nowhere') is None
+
+
+def _committed_run(runs: Path, name: str, successes: list[bool]) -> None:
+    folder = runs / name
+    folder.mkdir(parents=True)
+    (folder / 'final.pt').write_bytes(b'weights')
+    with gzip.open(folder / 'evaluation_200.json.gz', 'wt') as stream:
+        json.dump({'records': {'success': successes}}, stream)
+
+
+def test_the_shipped_checkpoint_is_the_best_evaluated_seed(tmp_path):
+    runs = tmp_path / 'results/nine_cost1_2M/runs'
+    _committed_run(runs, 'building0__reff__1', [True, False, False])
+    _committed_run(runs, 'building0__reff__2', [True, True, False])
+    _committed_run(runs, 'building0__reff__3', [True, True, False])
+    _committed_run(runs, 'building0__ppo__1', [True, True, True])
+    # A run still training (no evaluation yet) is not a candidate.
+    (runs / 'building0__reff__4').mkdir()
+    (runs / 'building0__reff__4/final.pt').write_bytes(b'weights')
+    assert shipped_checkpoint('building0', tmp_path) == Path(
+        'results/nine_cost1_2M/runs/building0__reff__2/final.pt')
+    assert shipped_checkpoint('fading0', tmp_path) is None
+    # The grid in the paper's setting comes first even where the earlier one scored higher.
+    _committed_run(tmp_path / 'results/nine_2M/runs', 'fading0__reff__1', [True])
+    assert shipped_checkpoint('fading0', tmp_path).parts[1] == 'nine_2M'
+    _committed_run(runs, 'fading0__reff__1', [False])
+    assert shipped_checkpoint('fading0', tmp_path).parts[1] == 'nine_cost1_2M'
 
 
 @pytest.mark.parametrize('options, message', [

@@ -12,6 +12,8 @@ reff_demo: run the trained stack end to end, record it, evaluate the bag, draw t
 """
 
 import argparse
+import gzip
+import json
 import os
 from pathlib import Path
 import shutil
@@ -43,28 +45,48 @@ TASK_NAMES = [f'{t}{level}' for t in TASKS for level in LEVELS]
 """The nine tasks, by name."""
 NINE_TASK_RUNS = (Path('results/nine_cost1_2M/runs'), Path('results/nine_2M/runs'))
 """The nine-task grid's runs, in the paper's setting (the cost in full) then its start with the
-cost at 0.1: each task's seed-1 reff run is the checkpoint the demo ships."""
+cost at 0.1: the task's best-evaluated reff seed there is the checkpoint the demo ships."""
 PILOT_CHECKPOINTS = {
     'navigation1': Path('results/pilot_2M/runs/navigation1__reff__1/final.pt'),
     'fading1': Path('results/pilot_2M/runs/fading1__reff__1/final.pt'),
 }
 """Seed 1 of the pilot grid (the paper's setting, 2M steps), shipped until the nine-task
 grid's run of the task is committed."""
+EVALUATION = 'evaluation_200.json.gz'
+"""The grid's cached evaluation of a run (section 5's 200 episodes)."""
+
+
+def evaluated_success(folder: Path) -> float | None:
+    """Return the success rate of a committed run's cached evaluation, or None without one."""
+    path = folder / EVALUATION
+    if not (path.is_file() and (folder / 'final.pt').is_file()):
+        return None
+    with gzip.open(path, 'rt') as stream:
+        success = json.load(stream)['records']['success']
+    return float(np.mean(success)) if success else None
 
 
 def shipped_checkpoint(name: str, root: Path = Path('.')) -> Path | None:
     """Return the reff checkpoint the demo runs for task ``name``, or None if none is shipped.
 
     Relative to the repository root ``root`` (where ``make demo`` runs; elsewhere give
-    --checkpoint): the nine-task grid's seed-1 reff run of the task once it is committed
-    (its metrics.csv beside it, its config inside), the grid in the paper's setting first,
-    else the pilot's.
+    --checkpoint): of the nine-task grid's committed reff runs of the task (each with its
+    metrics.csv beside it and its config inside), the seed with the highest evaluated success
+    (the lowest seed on a tie), the grid in the paper's setting first; else the pilot's. A seed
+    that fails is not what a demo should show: navigation0's seed 1 times out on 87.5% of its
+    evaluation episodes, its seed 3 on none.
     """
-    grids = [runs / f'{name}__reff__1' / 'final.pt' for runs in NINE_TASK_RUNS]
-    for path in (*grids, PILOT_CHECKPOINTS.get(name)):
-        if path is not None and (root / path).is_file():
-            return path
-    return None
+    for runs in NINE_TASK_RUNS:
+        scored = []
+        for folder in sorted((root / runs).glob(f'{name}__reff__*')):
+            seed = folder.name.rsplit('__', 1)[1]
+            success = evaluated_success(folder)
+            if seed.isdigit() and success is not None:
+                scored.append((-success, int(seed), folder.name))
+        if scored:
+            return runs / min(scored)[2] / 'final.pt'
+    pilot = PILOT_CHECKPOINTS.get(name)
+    return pilot if pilot is not None and (root / pilot).is_file() else None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=0, help="the simulator's first seed")
     parser.add_argument('--checkpoint', type=Path, default=None,
                         help='policy checkpoint, whose task must be --task/--level (default: '
-                             "the task's shipped one: the nine-task grid's seed-1 reff run, "
-                             "else the pilot grid's)")
+                             "the task's shipped one: the nine-task grid's best-evaluated reff "
+                             "seed, else the pilot grid's)")
     parser.add_argument('--bag', type=Path, default=None,
                         help='bag folder to record (default bags/demo_<task><level>; '
                              'a previous demo bag there is replaced)')
