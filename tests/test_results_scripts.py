@@ -1,0 +1,60 @@
+"""The analysis scripts under results/ that results/README.md quotes run on committed runs."""
+
+import json
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+import pytest
+
+from conftest import REPO
+
+RUN = REPO / 'results/nine_cost1_2M/runs/navigation0__reff__3'
+"""A committed run with short episodes (navigation0, 99-100% success)."""
+
+pytestmark = pytest.mark.skipif(not (RUN / 'final.pt').is_file(), reason='run not committed')
+
+
+def _script(name: str, *args: str) -> str:
+    result = subprocess.run([sys.executable, str(REPO / 'results' / name), *args],
+                            capture_output=True, text=True, timeout=300, cwd=REPO,
+                            env=dict(os.environ, OMP_NUM_THREADS='1'))
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout
+
+
+def test_mean_action_probe_reports_each_episode_and_the_gaussian():
+    out = _script('mean_action_probe.py', str(RUN / 'final.pt'), '--episodes', '2')
+    episodes = re.findall(r'episode (\d): success (True|False), (\d+) steps', out)
+    assert [e[0] for e in episodes] == ['0', '1']
+    assert all(1 <= int(steps) <= 1000 for _, _, steps in episodes)
+    # The goal distance ends where the episode ended: at the goal (0.3 m zone) on success.
+    ends = [float(d) for d in re.findall(r'end (\d+\.\d+);', out)]
+    for (_, success, _), end in zip(episodes, ends):
+        assert (end <= 0.35) == (success == 'True')
+    assert re.search(r'the Gaussian over \d+ states: mean before clipping', out)
+
+
+def test_sampled_actions_writes_and_resumes_its_table(tmp_path):
+    output = tmp_path / 'sampled.json'
+    out = _script('sampled_actions.py', '--episodes', '3', '--output', str(output), str(RUN))
+    row = json.loads(output.read_text())[RUN.name]
+    # The mean-action figure is the committed 200-episode evaluation's.
+    assert row['mean'] == pytest.approx(100.0)
+    assert row['sampled'] in (0.0, 100 / 3, 200 / 3, 100.0)
+    assert '| navigation0 reff | 1 | 100.0 (100) |' in out
+    # A second call reads the table instead of evaluating again.
+    output.write_text(json.dumps({RUN.name: dict(row, sampled=-1.0)}))
+    assert 'sampled  -1.0%' in _script('sampled_actions.py', '--episodes', '3', '--output',
+                                       str(output), str(RUN))
+
+
+def test_the_scripts_are_quoted_with_runs_that_exist():
+    readme = (REPO / 'results/README.md').read_text()
+    for name in ('sampled_actions.py', 'mean_action_probe.py'):
+        assert f'results/{name}' in readme
+    for path in re.findall(r'results/nine_cost1_2M/runs/(\w+__\w+__\d)/final\.pt', readme):
+        assert (REPO / 'results/nine_cost1_2M/runs' / path / 'final.pt').is_file(), path
+    assert Path(REPO / 'results/nine_cost1_2M/sampled_actions/level2.json').is_file()
