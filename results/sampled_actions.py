@@ -14,20 +14,21 @@ evaluation) and with draws (``--episodes``, the first of the same seeds):
 """
 
 import argparse
-import gzip
 import json
 from pathlib import Path
 
 import numpy as np
 
+from reff_policy.benchmark import cached_evaluation
 from reff_policy.evaluate import evaluate_checkpoint
 
 
 def mean_action_success(run: Path) -> float:
     """Return the committed (mean-action, 200-episode) evaluation's success %."""
-    with gzip.open(run / 'evaluation_200.json.gz', 'rt') as stream:
-        success = json.load(stream)['records']['success']
-    return 100.0 * float(np.mean(success))
+    records = cached_evaluation(run, 200)
+    if records is None:
+        raise SystemExit(f'{run}: no committed evaluation of its final.pt')
+    return 100.0 * float(np.mean(records['success']))
 
 
 def main() -> None:

@@ -1,6 +1,7 @@
 """The main job, at a tiny size: `reff_demo` runs the stack, records, evaluates and draws."""
 
 import gzip
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -180,7 +181,8 @@ def _committed_run(runs: Path, name: str, successes: list[bool]) -> None:
     folder.mkdir(parents=True)
     (folder / 'final.pt').write_bytes(b'weights')
     with gzip.open(folder / 'evaluation_200.json.gz', 'wt') as stream:
-        json.dump({'records': {'success': successes}}, stream)
+        json.dump({'checkpoint_sha256': hashlib.sha256(b'weights').hexdigest(),
+                   'records': {'success': successes}}, stream)
 
 
 def test_the_shipped_checkpoint_is_the_best_evaluated_seed(tmp_path):
@@ -189,9 +191,12 @@ def test_the_shipped_checkpoint_is_the_best_evaluated_seed(tmp_path):
     _committed_run(runs, 'building0__reff__2', [True, True, False])
     _committed_run(runs, 'building0__reff__3', [True, True, False])
     _committed_run(runs, 'building0__ppo__1', [True, True, True])
-    # A run still training (no evaluation yet) is not a candidate.
+    # A run still training (no evaluation yet) is not a candidate, nor one retrained since its
+    # evaluation.
     (runs / 'building0__reff__4').mkdir()
     (runs / 'building0__reff__4/final.pt').write_bytes(b'weights')
+    _committed_run(runs, 'building0__reff__5', [True, True, True])
+    (runs / 'building0__reff__5/final.pt').write_bytes(b'retrained')
     assert shipped_checkpoint('building0', tmp_path) == Path(
         'results/nine_cost1_2M/runs/building0__reff__2/final.pt')
     assert shipped_checkpoint('fading0', tmp_path) is None

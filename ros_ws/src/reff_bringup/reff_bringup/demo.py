@@ -12,8 +12,6 @@ reff_demo: run the trained stack end to end, record it, evaluate the bag, draw t
 """
 
 import argparse
-import gzip
-import json
 import os
 from pathlib import Path
 import shutil
@@ -35,6 +33,7 @@ from reff_bags.bag_report import markdown, write_report
 from reff_bags.bag_traces import RunLoader, split_episodes
 from reff_bags.run_figures import graphs_at, read_worlds, trace_figure, world_figure
 from reff_bringup.stack import node_commands, start_processes, start_stack, stop
+from reff_policy.benchmark import cached_evaluation
 from reff_policy.checkpoint import load_checkpoint
 from reff_reward.scan_set_reward import ScanSetSettings
 from reff_ros import qos
@@ -52,18 +51,14 @@ PILOT_CHECKPOINTS = {
 }
 """Seed 1 of the pilot grid (the paper's setting, 2M steps), shipped until the nine-task
 grid's run of the task is committed."""
-EVALUATION = 'evaluation_200.json.gz'
+EVALUATION_EPISODES = 200
 """The grid's cached evaluation of a run (section 5's 200 episodes)."""
 
 
 def evaluated_success(folder: Path) -> float | None:
     """Return the success rate of a committed run's cached evaluation, or None without one."""
-    path = folder / EVALUATION
-    if not (path.is_file() and (folder / 'final.pt').is_file()):
-        return None
-    with gzip.open(path, 'rt') as stream:
-        success = json.load(stream)['records']['success']
-    return float(np.mean(success)) if success else None
+    records = cached_evaluation(folder, EVALUATION_EPISODES)
+    return float(np.mean(records['success'])) if records and records['success'] else None
 
 
 def shipped_checkpoint(name: str, root: Path = Path('.')) -> Path | None:

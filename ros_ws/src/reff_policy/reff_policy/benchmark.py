@@ -210,21 +210,21 @@ def kept_records(records: dict[str, list]) -> dict[str, list]:
     return {**records, **rounded}
 
 
-def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
-    """Return ``reff_evaluate``'s records of the run's final.pt, cached beside it.
+def cached_evaluation(folder: Path, episodes: int) -> dict[str, list] | None:
+    """Return the cached records of the run's final.pt, or None if no cache holds them.
 
     The cache (``evaluation_<episodes>.json.gz``, gzip: the per-step values make it large;
     :func:`kept_records`) names the SHA-256 of the checkpoint it evaluated, so it holds
-    across clones (where file times are checkout times) and a retrained run is evaluated
-    afresh. A plain
-    ``evaluation_<episodes>.json`` is read too: with the digest, or from before it (the bare
-    records) while it is newer than the checkpoint.
+    across clones (where file times are checkout times) and a retrained run's is stale. A
+    plain ``evaluation_<episodes>.json`` is read too: with the digest, or from before it (the
+    bare records) while it is newer than the checkpoint.
     """
     checkpoint = folder / 'final.pt'
-    cache = folder / f'evaluation_{episodes}.json.gz'
-    plain = folder / f'evaluation_{episodes}.json'
+    if not checkpoint.is_file():
+        return None
     digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
-    for path in (cache, plain):
+    stem = folder / f'evaluation_{episodes}'
+    for path in (stem.with_suffix('.json.gz'), stem.with_suffix('.json')):
         if not path.is_file():
             continue
         opener = gzip.open if path.suffix == '.gz' else open
@@ -232,9 +232,24 @@ def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
             stored = json.load(stream)
         if stored.get('checkpoint_sha256') == digest:
             return stored['records']
-        if ('records' not in stored and path == plain
+        if ('records' not in stored and path.suffix == '.json'
                 and path.stat().st_mtime >= checkpoint.stat().st_mtime):
             return stored
+    return None
+
+
+def evaluation_of(folder: Path, episodes: int) -> dict[str, list]:
+    """Return ``reff_evaluate``'s records of the run's final.pt, cached beside it.
+
+    Read from the cache (:func:`cached_evaluation`) where it holds them, else evaluated and
+    cached.
+    """
+    cached = cached_evaluation(folder, episodes)
+    if cached is not None:
+        return cached
+    checkpoint = folder / 'final.pt'
+    cache = folder / f'evaluation_{episodes}.json.gz'
+    digest = hashlib.sha256(checkpoint.read_bytes()).hexdigest()
     # Returned as kept, so that a report made now and one made from the cache agree.
     records = kept_records(evaluate_checkpoint(checkpoint, episodes))
     # mtime=0: the same records give the same bytes.
