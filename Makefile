@@ -68,11 +68,11 @@ tuning: $(STAMP)
 	$(VENV)/bin/reff_tune --task navigation1 --seeds 1 2 --total-steps 1500000 --output $(TUNING)
 
 # The paper's nine tasks (docs/training.md): ppo, ppo_ent and reff on all nine, then the six
-# other baselines on the level-2 tasks, then ppo, ppo_ent and reff there with the paper's 5
-# seeds (seeds 4 and 5 added; the later --seeds wins); each method at its value from `make
-# tuning` (refused until that has finished). Resumable: finished runs (committed ones
-# included) are skipped, and a run trained with other settings stops the grid. Level 2 first,
-# where the paper's margins are largest. (results/nine_2M holds the grid's start with the cost at 0.1.)
+# other baselines on the level-2 tasks, then all nine there with the paper's 5 seeds (seeds 4
+# and 5 added; the later --seeds wins); each method at its value from `make tuning` (refused
+# until that has finished). Resumable: finished runs (committed ones included) are skipped,
+# and a run trained with other settings stops the grid. Level 2 first, where the paper's
+# margins are largest. (results/nine_2M holds the grid's start with the cost at 0.1.)
 NINE_TASKS = navigation2 building2 fading2 navigation0 building0 fading0 navigation1 building1 fading1
 GRID = results/nine_cost1_2M
 NINE_ARGS = --seeds 1 2 3 --tuned $(TUNING)/best.json --runs $(GRID)/runs
@@ -82,7 +82,8 @@ nine-tasks: $(STAMP)
 	$(VENV)/bin/reff_benchmark --tasks navigation2 building2 fading2 --methods ppo ppo_ent reff \
 	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --output $(GRID)/level2
 	$(VENV)/bin/reff_benchmark --tasks navigation2 building2 fading2 --methods ppo ppo_ent reff \
-	  $(NINE_ARGS) --seeds 1 2 3 4 5 --output $(GRID)/level2_5seeds
+	  srl_std srl_diff ngu aim mega gcpo $(NINE_ARGS) --seeds 1 2 3 4 5 \
+	  --output $(GRID)/level2_5seeds
 
 # The appendix experiments in the same protocol (docs/training.md), each option set in a runs
 # folder of its own: A.9's tau sweep and A.12's ablation (Figure 23) on one task per family at
