@@ -53,8 +53,19 @@ def test_sampled_actions_writes_and_resumes_its_table(tmp_path):
 
 def test_the_scripts_are_quoted_with_runs_that_exist():
     readme = (REPO / 'results/README.md').read_text()
-    for name in ('sampled_actions.py', 'mean_action_probe.py'):
+    for name in ('sampled_actions.py', 'mean_action_probe.py', 'seed_tests.py'):
         assert f'results/{name}' in readme
     for path in re.findall(r'results/nine_cost1_2M/runs/(\w+__\w+__\d)/final\.pt', readme):
         assert (REPO / 'results/nine_cost1_2M/runs' / path / 'final.pt').is_file(), path
     assert Path(REPO / 'results/nine_cost1_2M/sampled_actions/level2.json').is_file()
+
+
+def test_seed_tests_prints_a_p_value_per_task_and_rival(tmp_path):
+    def cell(values):
+        return {'per_seed': {str(s): {'success_rate': v} for s, v in enumerate(values, 1)}}
+    summary = {'navigation2': {'reff': cell([90, 95, 99]), 'ppo': cell([10, 20, 30])}}
+    path = tmp_path / 'results.json'
+    path.write_text(json.dumps(summary))
+    out = _script('seed_tests.py', str(path), '--method', 'reff', '--against', 'ppo')
+    # Three seeds each, every reff seed above every ppo seed: p = 1 / C(6, 3) = 0.05.
+    assert '| navigation2 | reff | ppo | 3 / 3 | 94.7 | 20.0 | 0.050 |' in out
