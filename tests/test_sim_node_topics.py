@@ -64,9 +64,14 @@ class Run:
         for node in (self.sim, self.probe.node, self.driver):
             self.executor.add_node(node)
         # The first observation is kept for late joiners; /clock is volatile, so wait for
-        # its subscription before anything else is published.
-        assert spin_until(self.executor, lambda: len(self.records) == 1 and len(self.odom) == 1
-                          and self.sim._clock_publisher.get_subscription_count() > 0)
+        # its subscription before anything else is published. A late joiner's history comes
+        # after the match, stream by stream (tens of ms apart on a loaded machine): wait for
+        # every stream's, or a step can overtake it (reff/world keeps one message, so the
+        # episode-1 world would replace episode 0's before that reached the probe).
+        assert spin_until(self.executor, lambda: all(
+            len(messages) == 1 for messages in (
+                self.imu, self.mag, self.odom, self.scans, self.records, self.worlds))
+            and self.sim._clock_publisher.get_subscription_count() > 0)
 
     def answer(self, action: np.ndarray) -> None:
         """Send the command for ``action`` on the newest observation; wait for the next."""
