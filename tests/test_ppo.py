@@ -18,8 +18,9 @@ from reff_policy.checkpoint import (
     load_checkpoint, ObservationLayout, save_checkpoint, this_machine)
 from reff_policy.config import run_differences, TrainConfig
 from reff_policy.ppo import (
-    bootstrap_truncated, clipped_policy_loss, explained_variance, generalized_advantages,
-    normalize, value_loss)
+    bootstrap_truncated, bound_penalty, clipped_policy_loss, explained_variance,
+    generalized_advantages, normalize, value_loss)
+from reff_policy.ppo_update import ppo_update
 from reff_policy.train import make_envs, Trainer
 from reff_reward.reward_settings import RewardSettings
 
@@ -69,6 +70,42 @@ def test_clipped_loss_and_the_rest():
     assert normalised.std(unbiased=False).item() == pytest.approx(1.0, rel=1e-6)
     assert explained_variance(torch.tensor([1.0, 2.0]), torch.tensor([1.0, 2.0])) == 1.0
     assert math.isnan(explained_variance(torch.zeros(2), torch.ones(2)))
+
+
+def test_the_bound_penalty_is_the_squared_excess_beyond_the_bound_and_pulls_inward():
+    assert bound_penalty(torch.tensor([[0.9, -1.0], [0.0, 0.5]])).item() == 0.0
+    mean = torch.tensor([[1.5, -3.0], [0.0, 1.0]], requires_grad=True)
+    # (0.5^2 + 2^2 + 0 + 0) / 2 rows.
+    assert bound_penalty(mean).item() == pytest.approx((0.25 + 4.0) / 2)
+    bound_penalty(mean).backward()
+    np.testing.assert_allclose(mean.grad, [[0.5, -2.0], [0.0, 0.0]])
+
+
+@pytest.mark.parametrize('coefficient', [0.0, 1.0])
+def test_the_update_pulls_an_out_of_bound_mean_back_only_with_the_bound_coefficient(
+        coefficient):
+    torch.manual_seed(0)
+    model = ActorCritic(4, hidden=8)
+    with torch.no_grad():
+        model.actor.bias.fill_(3.0)  # the mean sits near +3 on every state
+    observations = torch.randn(64, 4)
+    with torch.no_grad():
+        distribution, values = model(observations)
+        actions = distribution.sample()
+        log_probs = distribution.log_prob(actions).sum(-1)
+    config = TrainConfig(epochs=4, minibatch_size=16, learning_rate=1e-2,
+                         bound_coefficient=coefficient)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    # No advantage and exact returns: PPO's own terms have no gradient at all.
+    ppo_update(model, optimizer, config, seed=1, observations=observations, actions=actions,
+               old_log_probs=log_probs, advantages=torch.zeros(64), returns=values)
+    with torch.no_grad():
+        after = model(observations)[0].mean
+    before = distribution.mean
+    if coefficient:
+        assert after.mean().item() < before.mean().item() - 0.3
+    else:
+        assert torch.equal(after, before)
 
 
 def test_network_shapes_follow_table_2():
@@ -210,6 +247,11 @@ def test_run_differences_name_what_shapes_learning_and_only_that():
     del ppo['sparse_every']
     assert run_differences(ppo, TrainConfig(method='ppo_ent', sparse_every=1)) == [
         'sparse_every: 25 -> 1']
+    # Runs from before the bound penalty trained without one.
+    del ppo['bound_coefficient']
+    assert run_differences(ppo, TrainConfig(method='ppo_ent')) == []
+    assert run_differences(ppo, TrainConfig(method='ppo_ent', bound_coefficient=0.01)) == [
+        'bound_coefficient: 0.0 -> 0.01']
 
 
 def test_bad_configs():
@@ -217,6 +259,8 @@ def test_bad_configs():
         TrainConfig(method='sac')
     with pytest.raises(ValueError, match='num_envs'):
         TrainConfig(num_envs=0)
+    with pytest.raises(ValueError, match='bound_coefficient'):
+        TrainConfig(bound_coefficient=-0.1)
     assert TrainConfig(method='ppo_ent').entropy == 0.01
     assert TrainConfig(method='reff').entropy == 0.0
 

@@ -68,6 +68,10 @@ class TrainConfig:
     """Weight of the value loss in PPO's loss."""
     max_grad_norm: float = 0.5
     """Gradients are clipped to this global norm."""
+    bound_coefficient: float = 0.0
+    """Weight of a penalty on the Gaussian mean's squared excess beyond the action bound +-1
+    (0: none, the paper's). A failing seed's mean often leaves the bound, where the clipped
+    action no longer moves with it (results/README.md, "bound penalty")."""
     hidden: int = 256
     """Width of the shared two-layer MLP."""
     reward: RewardSettings = field(default_factory=RewardSettings, metadata={'flat': True})
@@ -160,6 +164,8 @@ class TrainConfig:
                              f'{self.sparse_bonus!r}')
         if not self.cost_coefficient >= 0.0:
             raise ValueError(f'cost_coefficient must be at least 0, got {self.cost_coefficient}')
+        if not self.bound_coefficient >= 0.0:
+            raise ValueError(f'bound_coefficient must be at least 0, got {self.bound_coefficient}')
         if self.fade_mode not in ('render', 'lidar'):
             raise ValueError(f"fade_mode must be 'render' or 'lidar', got {self.fade_mode!r}")
         if self.layout_mode not in ('upstream', 'unshrunk'):
@@ -206,7 +212,8 @@ EVERY_METHOD = ('reward.max_dist',)
 """Grouped settings every method's training reads (the LiDAR's range sets the envs')."""
 LEGACY_VALUES = {'cost_coefficient': 0.1, 'sparse_bonus': 'always', 'fade_mode': 'lidar',
                  'layout_mode': 'unshrunk', 'robot_model': 'first_order',
-                 'graph_lidar': 'observed', 'join_representatives': True, 'sparse_every': 25}
+                 'graph_lidar': 'observed', 'join_representatives': True, 'sparse_every': 25,
+                 'bound_coefficient': 0.0}
 """What runs stored before a field existed trained with (checkpoint.py's ``trained_*`` read
 their checkpoints by it too)."""
 LEGACY_LIDAR_RANGE = 3.0

@@ -59,6 +59,16 @@ def value_loss(values: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
     return 0.5 * (values - returns).pow(2).mean()
 
 
+def bound_penalty(mean: torch.Tensor, bound: float = 1.0) -> torch.Tensor:
+    """Return the batch mean of each action's squared excess of ``|mean|`` over ``bound``.
+
+    The env clips actions to the bound, so a Gaussian mean beyond it changes nothing the
+    agent does and its policy gradient there is flat; this pulls it back. 0 inside.
+    """
+    excess = (mean.abs() - bound).clamp_min(0.0)
+    return excess.pow(2).sum(-1).mean()
+
+
 def explained_variance(predicted: torch.Tensor, target: torch.Tensor) -> float:
     """Return 1 - Var(target - predicted) / Var(target) (nan when the target is constant)."""
     variance = target.var(unbiased=False)

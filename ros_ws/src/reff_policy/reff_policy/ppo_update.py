@@ -14,7 +14,7 @@ from torch.distributions import Normal
 
 from reff_policy.actor_critic import ActorCritic
 from reff_policy.config import TrainConfig
-from reff_policy.ppo import clipped_policy_loss, normalize, value_loss
+from reff_policy.ppo import bound_penalty, clipped_policy_loss, normalize, value_loss
 
 
 def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, config: TrainConfig,
@@ -46,6 +46,8 @@ def ppo_update(model: ActorCritic, optimizer: torch.optim.Optimizer, config: Tra
                                          normalize(advantages[index]), config.clip)
             critic = value_loss(value, returns[index])
             loss = policy + config.value_coefficient * critic - config.entropy * entropy
+            if config.bound_coefficient:
+                loss = loss + config.bound_coefficient * bound_penalty(distribution.mean)
             if penalty is not None:
                 extra = penalty(distribution, observations[index])
                 loss = loss + extra
