@@ -427,14 +427,18 @@ def test_a_lost_command_does_not_hang_the_run(fixed_policy):
         while sent != policy.actions_sent:
             sent = policy.actions_sent
             spin_until(executor, lambda: False, 0.5)
-        assert spin_until(executor, lambda: len(answers) >= sent, 5.0)
+        # The policy joined late, so it may already have resent for a copy in the records'
+        # history (the sim's stall above) or a stall of its own: count from here.
+        resent = policy.resent
+        assert spin_until(executor, lambda: len(answers) == sent + resent, 5.0)
         last = answers[-1]
         pending = sim._last_observation[-1][1]
         assert time_to_ns(last.header.stamp) == time_to_ns(pending.header.stamp)
         for publisher, message in sim._last_observation:
             publisher.publish(message)
-        assert spin_until(executor, lambda: policy.resent == 1, 10.0), policy.gate.dropped
-        assert spin_until(executor, lambda: len(answers) == sent + 1, 10.0)
+        assert spin_until(executor, lambda: policy.resent == resent + 1, 10.0), (
+            policy.gate.dropped)
+        assert spin_until(executor, lambda: len(answers) == sent + resent + 1, 10.0)
         assert policy.actions_sent == sent
         again = answers[-1]
         assert again.header.stamp == last.header.stamp and again.twist == last.twist

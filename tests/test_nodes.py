@@ -57,7 +57,8 @@ def test_lockstep_topics_match_the_in_process_env_and_reward():
         executor = SingleThreadedExecutor(context=context)
         for node in (sim, reward, probe.node, driver):
             executor.add_node(node)
-        assert spin_until(executor, lambda: len(outputs) == 1 and len(records) == 1)
+        # Each late joiner's history comes on its own: wait for the scans' too.
+        assert spin_until(executor, lambda: len(outputs) == len(scans) == len(records) == 1)
         for k, action in enumerate(actions):
             # Each command answers the newest observation: it carries that record's stamp.
             command = TwistStamped()
@@ -65,7 +66,8 @@ def test_lockstep_topics_match_the_in_process_env_and_reward():
             command.twist.linear.x = float(action[0]) * 1.5
             command.twist.angular.z = float(action[1]) * 3.0
             commands.publish(command)
-            assert spin_until(executor, lambda: len(outputs) == len(records) == k + 2), f'step {k}'
+            assert spin_until(executor, lambda: len(outputs) == len(scans) == len(records)
+                              == k + 2), f'step {k}'
         assert reward.counts['dropped'] == 0 and reward.counts['invalid'] == 0
         assert spin_until(executor, lambda: len(records) == steps + 1)
         steps_seen = [read_record(m) for m in records]

@@ -81,8 +81,8 @@ class Run:
         command.twist.linear.x = float(action[0]) * ROBOT.max_speed
         command.twist.angular.z = float(action[1]) * ROBOT.max_yaw_rate
         self.commands.publish(command)
-        assert spin_until(self.executor, lambda: len(self.records) == count + 1
-                          and len(self.imu) == len(self.mag) == len(self.odom) == count + 1)
+        assert spin_until(self.executor, lambda: len(self.records) == count + 1 and len(
+            self.imu) == len(self.mag) == len(self.odom) == len(self.scans) == count + 1)
 
 
 def applied(action: np.ndarray) -> np.ndarray:
