@@ -53,7 +53,8 @@ def test_sampled_actions_writes_and_resumes_its_table(tmp_path):
 
 def test_the_scripts_are_quoted_with_runs_that_exist():
     readme = (REPO / 'results/README.md').read_text()
-    for name in ('sampled_actions.py', 'mean_action_probe.py', 'seed_tests.py'):
+    for name in ('sampled_actions.py', 'mean_action_probe.py', 'seed_tests.py',
+                 'paired_seeds.py'):
         assert f'results/{name}' in readme
     for path in re.findall(r'results/nine_cost1_2M/runs/(\w+__\w+__\d)/final\.pt', readme):
         assert (REPO / 'results/nine_cost1_2M/runs' / path / 'final.pt').is_file(), path
@@ -69,3 +70,22 @@ def test_seed_tests_prints_a_p_value_per_task_and_rival(tmp_path):
     out = _script('seed_tests.py', str(path), '--method', 'reff', '--against', 'ppo')
     # Three seeds each, every reff seed above every ppo seed: p = 1 / C(6, 3) = 0.05.
     assert '| navigation2 | reff | ppo | 3 / 3 | 94.7 | 20.0 | 0.050 |' in out
+
+
+def test_paired_seeds_pairs_each_seed_of_both_and_tests_the_rise(tmp_path):
+    def cell(values):
+        return {'per_seed': {str(s): {'success_rate': v} for s, v in values.items()}}
+    reference = {'building2': {'reff': cell({1: 10.0, 2: 60.0, 3: 15.0, 4: 8.0, 5: 99.0})},
+                 'fading2': {'reff': cell({1: 90.0})}}
+    variation = {'building2': {'reff': cell({1: 80.0, 2: 70.0, 3: 90.0, 4: 50.0, 5: 98.0,
+                                             6: 100.0})},
+                 'navigation2': {'reff': cell({1: 50.0})}}
+    (tmp_path / 'a.json').write_text(json.dumps(reference))
+    (tmp_path / 'b.json').write_text(json.dumps(variation))
+    out = _script('paired_seeds.py', str(tmp_path / 'a.json'), str(tmp_path / 'b.json'))
+    # Seeds 1-5 only (6 has no reference); four rose, one fell by less than any rise:
+    # signed ranks give W+ = 14 of 15, p = 2 / 32.
+    assert ('| building2 | 5 | 1: 10.0 -> 80.0, 2: 60.0 -> 70.0, 3: 15.0 -> 90.0, '
+            '4: 8.0 -> 50.0, 5: 99.0 -> 98.0 | 38.4 | 77.6 | 4 / 1 | 0.062 |') in out
+    # A task missing from either side has no row.
+    assert 'fading2' not in out and 'navigation2' not in out

@@ -71,7 +71,7 @@ class TrainConfig:
     bound_coefficient: float = 0.0
     """Weight of a penalty on the Gaussian mean's squared excess beyond the action bound +-1
     (0: none, the paper's). A failing seed's mean often leaves the bound, where the clipped
-    action no longer moves with it (results/README.md, "bound penalty")."""
+    action no longer moves with it (results/README.md, "bound_penalty_cost1_2M")."""
     hidden: int = 256
     """Width of the shared two-layer MLP."""
     reward: RewardSettings = field(default_factory=RewardSettings, metadata={'flat': True})

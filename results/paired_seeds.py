@@ -1,0 +1,54 @@
+r"""
+One method's per-seed success in two runs of the grid (a reference and a variation), seed by seed.
+
+Each seed of a cell starts from the same initial weights and episodes in both, so the pairs are
+matched: per task, the success of each seed in the reference and in the variation, the means,
+how many seeds rose or fell, and a one-sided Wilcoxon signed-rank p (variation > reference):
+
+    .venv/bin/python results/paired_seeds.py results/nine_cost1_2M/level2_5seeds/results.json \
+        results/bound_penalty_cost1_2M/b2/results.json --method reff
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from scipy.stats import wilcoxon
+
+
+def per_seed(cell: dict) -> dict[str, float]:
+    """Return a method's success % by seed."""
+    return {seed: row['success_rate'] for seed, row in cell['per_seed'].items()}
+
+
+def main() -> None:
+    """Print a row per task with a seed of both: the pairs, the means, rises, falls and p."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument('reference', type=Path, help="the reference's results.json")
+    parser.add_argument('variation', type=Path, help="the variation's results.json")
+    parser.add_argument('--method', default='reff')
+    args = parser.parse_args()
+    reference = json.loads(args.reference.read_text())
+    variation = json.loads(args.variation.read_text())
+    print('| task | seeds | per seed: reference -> variation | reference % | variation % '
+          '| rose / fell | p (variation > reference) |')
+    print('|---|---|---|---|---|---|---|')
+    for task, cells in variation.items():
+        if args.method not in cells or args.method not in reference.get(task, {}):
+            continue
+        before, after = per_seed(reference[task][args.method]), per_seed(cells[args.method])
+        seeds = sorted(set(before) & set(after), key=int)
+        if not seeds:
+            continue
+        old, new = [before[s] for s in seeds], [after[s] for s in seeds]
+        pairs = ', '.join(f'{s}: {a:.1f} -> {b:.1f}' for s, a, b in zip(seeds, old, new))
+        differences = [b - a for a, b in zip(old, new)]
+        rose, fell = sum(d > 0 for d in differences), sum(d < 0 for d in differences)
+        p = (wilcoxon(new, old, alternative='greater').pvalue
+             if any(differences) else float('nan'))
+        print(f'| {task} | {len(seeds)} | {pairs} | {sum(old) / len(old):.1f} | '
+              f'{sum(new) / len(new):.1f} | {rose} / {fell} | {p:.3f} |')
+
+
+if __name__ == '__main__':
+    main()
