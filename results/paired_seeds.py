@@ -14,11 +14,7 @@ import json
 from pathlib import Path
 
 from scipy.stats import wilcoxon
-
-
-def per_seed(cell: dict) -> dict[str, float]:
-    """Return a method's success % by seed."""
-    return {seed: row['success_rate'] for seed, row in cell['per_seed'].items()}
+from seed_tests import per_seed  # a script beside this one: results/ is on sys.path
 
 
 def main() -> None:

@@ -15,9 +15,15 @@ from pathlib import Path
 from scipy.stats import mannwhitneyu
 
 
+def per_seed(cell: dict) -> dict[str, float]:
+    """Return a method's success % by seed."""
+    return {seed: row['success_rate'] for seed, row in cell['per_seed'].items()}
+
+
 def per_seed_success(cell: dict) -> list[float]:
     """Return a method's success % per seed, in seed order."""
-    return [cell['per_seed'][seed]['success_rate'] for seed in sorted(cell['per_seed'], key=int)]
+    by_seed = per_seed(cell)
+    return [by_seed[seed] for seed in sorted(by_seed, key=int)]
 
 
 def main() -> None:
