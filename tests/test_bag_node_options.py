@@ -2,7 +2,7 @@
 
 Recorder: ``min_free_space`` refused at start, a write error later (the file system full)
 stops the recording, keeps what was written and exits 1; ``exclude``, ``all_topics`` and
-``use_sim_time``. Player: ``qos_override``, ``delay`` and ``wait_timeout``.
+``use_sim_time``. Player: ``qos_override``, ``delay``, ``wait_timeout`` and ``ack_timeout``.
 """
 
 import os
@@ -252,9 +252,8 @@ def test_player_delay_holds_the_first_message_back(tmp_path):
     bag = two_topic_bag(tmp_path / 'two')
     output, heard = play_listening(bag, 'delay:=3.0', "topics:=['/test/reliable']",
                                    'wait_for_subscribers:=true')
-    # The player exits right after its last message: a probe matched late may miss the
-    # tail (what it got is in order), never the first.
-    assert heard and [d for _, d in heard] == [f'/test/reliable {k}' for k in range(len(heard))]
+    # The player waits for the probe to acknowledge every message before it exits.
+    assert [d for _, d in heard] == [f'/test/reliable {k}' for k in range(5)]
     # The player says 'playing' once its publishers exist; it publishes the first message
     # (the sample's own source time) no sooner than the 3 s delay after that.
     playing = next(line for line in output.splitlines() if 'topics at 1x' in line)
@@ -278,3 +277,49 @@ def test_wait_timeout_bounds_the_wait_for_subscribers(tmp_path):
     assert 0.5 <= waited < 3.0, output  # the 0.5 s asked for, not the default 10 s
     # (/test/reliable is named too when the probe was not matched yet.) Then all 10 play.
     assert 'played 10 messages' in output
+
+
+STALLING_SUBSCRIBER = """
+import os, signal
+import rclpy
+from std_msgs.msg import String
+from reff_ros import qos
+rclpy.init()
+node = rclpy.create_node('stalling')
+def stall(message):
+    print('heard', message.data, flush=True)
+    os.kill(os.getpid(), signal.SIGSTOP)  # the whole process, DDS threads too: no more acks
+node.create_subscription(String, '/test/reliable', stall, qos.LOCKSTEP)
+rclpy.spin(node)
+"""
+
+
+def test_ack_timeout_bounds_the_wait_for_a_subscriber_that_stopped_acknowledging(tmp_path):
+    with BagWriter(tmp_path / 'slow') as writer:
+        channel = writer.add_topic('/test/reliable', 'std_msgs/msg/String',
+                                   [profile_to_dict(qos.LOCKSTEP)])
+        for k in range(10):  # 100 ms apart: the subscriber stalls long before the last
+            writer.write(channel, serialize_message(String(data=f'/test/reliable {k}')),
+                         10**9 + k * 100_000_000)
+    domain = fresh_domain()
+    subscriber = subprocess.Popen([sys.executable, '-c', STALLING_SUBSCRIBER],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    try:
+        player = start(domain, 'reff_bags.player_node', f'bag:={tmp_path / "slow"}',
+                       'wait_for_subscribers:=true', 'wait_timeout:=60.0', 'ack_timeout:=1.5')
+        output = finish(player, 90.0)
+    finally:
+        subscriber.kill()
+        heard, _ = subscriber.communicate(timeout=10)
+    assert heard.startswith('heard /test/reliable'), heard
+    assert player.returncode == 0, output
+    lines = output.splitlines()
+    played = next(line for line in lines if 'played 10 messages' in line)
+    warned = next(line for line in lines if 'not acknowledged by every subscriber within '
+                  '1.5 s: /test/reliable' in line)
+    # The last message was published at least 0.9 s after the first reached the subscriber;
+    # the player gave up 1.5 s after it, then said what it played.
+    first = next(line for line in lines if 'topics at 1x' in line)
+    assert log_time(warned) - log_time(first) >= 1.5 + 0.9, output
+    assert log_time(played) >= log_time(warned)

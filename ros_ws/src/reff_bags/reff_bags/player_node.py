@@ -7,7 +7,9 @@ ROS 1 bags). Each topic is offered the QoS its publishers offered when recorded
 published as the recorded CDR bytes, undecoded. Options: ``rate`` (a factor on
 the recorded timing), ``loop``, ``start_offset`` (seconds into the bag),
 ``remap`` (``from:=to`` pairs), ``topics`` (a subset), ``delay`` and
-``wait_for_subscribers`` before the first message. ``/clock`` carries the bag's
+``wait_for_subscribers`` before the first message, and ``ack_timeout`` (how long
+to wait at the end for every reliable subscriber to acknowledge what it was sent:
+the last messages are otherwise lost with the process). ``/clock`` carries the bag's
 time (the recorded ``/clock`` topic is then not replayed). A damaged chunk of a
 bag is skipped (a warning says what it lost, as it is met) and playing goes on
 with the next intact one; at the end the node says what was lost and exits
@@ -27,6 +29,7 @@ import time
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import ReliabilityPolicy
@@ -83,6 +86,10 @@ class PlayerNode(Node):
         self.wait_for_subscribers = parameter(
             'wait_for_subscribers', False, 'wait until every topic has a subscriber')
         self.wait_timeout = parameter('wait_timeout', 10.0, 'longest wait for subscribers, s')
+        self.ack_timeout = parameter(
+            'ack_timeout', 5.0, 'longest wait at the end for reliable subscribers to '
+            'acknowledge every message, s (0: do not wait)',
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0)])
         override = parameter('qos_override', '', "'', 'reliable' or 'best_effort'")
         if override not in ('', 'reliable', 'best_effort'):
             raise ValueError(f"qos_override must be '', 'reliable' or 'best_effort', got "
@@ -168,6 +175,8 @@ class PlayerNode(Node):
             damage = damage or self.reader.damage
             if not damage:
                 raise
+        else:  # played to the end (a stop request skips this and exits at once)
+            self._wait_for_acknowledgements()
         if damage:
             passes = (f' in {self.passes} pass{"" if self.passes == 1 else "es"}'
                       if self.loop else '')
@@ -175,6 +184,24 @@ class PlayerNode(Node):
             return 1
         self.get_logger().info(f'played {self.published} messages')
         return 0
+
+    def _wait_for_acknowledgements(self) -> None:
+        # A reliable writer's last samples may still be unacknowledged (queued, or
+        # lost and due for a resend) when play ends; exiting then discards them.
+        if not self.ack_timeout or not rclpy.ok():
+            return
+        deadline = time.monotonic() + self.ack_timeout
+        publishers = dict(self._topic_publishers)
+        if self._clock_publisher is not None:
+            publishers[CLOCK_TOPIC] = self._clock_publisher
+        unacknowledged = [
+            name for name, publisher in sorted(publishers.items())
+            if not publisher.wait_for_all_acked(
+                Duration(seconds=max(0.0, deadline - time.monotonic())))]
+        if unacknowledged:
+            self.get_logger().warning(
+                f'not acknowledged by every subscriber within {self.ack_timeout:g} s: '
+                + ', '.join(unacknowledged))
 
     def _report_losses(self) -> None:
         """Warn about each loss as it is met, once in all passes (every pass meets it)."""
@@ -234,6 +261,9 @@ def play_main(argv: list[str] | None = None) -> None:
                         help='wait (up to --wait-timeout s) until every topic has a subscriber')
     parser.add_argument('--wait-timeout', type=float, default=10.0)
     parser.add_argument('--qos-override', choices=['', 'reliable', 'best_effort'], default='')
+    parser.add_argument('--ack-timeout', type=float, default=5.0,
+                        help='longest wait at the end for reliable subscribers to acknowledge '
+                             'every message, s (0: do not wait)')
     args, ros_args = parser.parse_known_args(argv)
     overrides = [Parameter('bag', value=args.bag), Parameter('rate', value=args.rate),
                  Parameter('loop', value=args.loop),
@@ -244,7 +274,8 @@ def play_main(argv: list[str] | None = None) -> None:
                  Parameter('delay', value=args.delay),
                  Parameter('wait_for_subscribers', value=args.wait_for_subscribers),
                  Parameter('wait_timeout', value=args.wait_timeout),
-                 Parameter('qos_override', value=args.qos_override)]
+                 Parameter('qos_override', value=args.qos_override),
+                 Parameter('ack_timeout', value=args.ack_timeout)]
     sys.exit(run_player(ros_args or None, overrides))
 
 
