@@ -218,7 +218,7 @@ def test_reff_play_options(tmp_path):
     assert 'playing' in output and '1 topics at 4x' in output, output
     assert heard['/test/a'] == heard['/test/b'] == [] and clock == []
     values = [int(data) for _, data in heard['/test/z']]
-    assert values and values == list(range(2, 2 + len(values)))  # the tail may be cut
+    assert values == list(range(2, 10))  # the tail too: the player waits for acknowledgements
     assert 'played 8 messages' in output
     # --delay 3 before the first; then the bag's 100 ms at 4x: message k never before 25 k ms
     # after the first, within 10 ms (on a loaded machine a message, the first one too, may be
@@ -228,6 +228,10 @@ def test_reff_play_options(tmp_path):
     times = [stamp * 1e-9 for stamp, _ in heard['/test/z']]
     assert times[0] - log_time(playing) >= 3.0
     assert all(t - times[0] >= 0.025 * k - 0.010 for k, t in enumerate(times)), times
+    # --ack-timeout reaches the node, whose range refuses a negative wait.
+    refused = run('reff_play', str(folder), '--ack-timeout', '-1', domain=domain)
+    output = finish(refused)
+    assert refused.returncode == 2 and 'ack_timeout' in output, output
 
 
 def cut(bag: Path, into: Path, share: float = 0.6) -> Path:

@@ -1,6 +1,10 @@
 """In-process node tests: private rclpy context, loopback DDS, the test run's own domain."""
 
 import math
+import os
+from pathlib import Path
+import subprocess
+import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
@@ -24,7 +28,7 @@ from reff_ros.conversions import ns_to_time, scan_ranges, vicinity_to_scan
 from reff_ros.step_record import read_record
 from reff_sim.point_env import PointTaskEnv
 from reff_sim.sim_node import SimNode
-from ros_helpers import Probe, ros_context, spin_until
+from ros_helpers import fresh_domain, Probe, ros_context, spin_until
 
 CATEGORIES = ['buttons', 'goal', 'hazards', 'gremlins']
 
@@ -240,6 +244,25 @@ def test_bad_parameters_fail_at_start_with_a_clear_error():
                                                                      value='goal')])
         with pytest.raises(ValueError, match='task must be one of'):
             SimNode(context=context, parameter_overrides=[Parameter('task', value='maze')])
+
+
+@pytest.mark.parametrize('module, parameter, reason', [
+    ('reff_sim.sim_node', 'task:=maze', 'task must be one of'),
+    ('reff_sim.sim_node', 'level:=7', 'Parameter level out of range'),
+    ('reff_reward_ros.reward_node', 'max_dist:=-1.0', 'Parameter max_dist out of range'),
+    ('reff_policy.policy_node', 'checkpoint:=/nonexistent.pt', 'nonexistent.pt'),
+    ('reff_bags.player_node', 'ack_timeout:=-1.0', 'Parameter ack_timeout out of range')])
+def test_an_executable_given_a_bad_parameter_says_why_in_a_line_and_exits_2(
+        module, parameter, reason):
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'sample_navigation1'
+    extra = ['-p', f'bag:={bag}'] if 'player' in module else []
+    done = subprocess.run([sys.executable, '-m', module, '--ros-args', '-p', parameter, *extra],
+                          capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain())))
+    name = module.rsplit('.', 1)[1]
+    assert done.returncode == 2, done.stderr
+    assert f'{name}: ' in done.stderr and reason in done.stderr, done.stderr
+    assert 'Traceback' not in done.stderr
 
 
 @pytest.fixture

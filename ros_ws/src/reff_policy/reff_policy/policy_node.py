@@ -32,6 +32,7 @@ checkpoint's bins.
 """
 
 from pathlib import Path
+import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -314,7 +315,7 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the policy node until Ctrl-C."""
-    spin_node(PolicyNode, args)
+    sys.exit(spin_node(PolicyNode, args, 'policy_node'))
 
 
 if __name__ == '__main__':

@@ -42,6 +42,7 @@ backwards, beam counts differing across categories) are dropped with a reason in
 from collections import Counter
 from dataclasses import dataclass, replace
 import math
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -511,7 +512,7 @@ class RewardNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the reward node until Ctrl-C."""
-    spin_node(RewardNode, args)
+    sys.exit(spin_node(RewardNode, args, 'reward_node'))
 
 
 if __name__ == '__main__':

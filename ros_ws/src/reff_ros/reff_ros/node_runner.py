@@ -11,6 +11,7 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -110,13 +111,16 @@ _stop: StopRequest | None = None
 
 
 def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
-             args: list[str] | None = None, name: str | None = None) -> tuple[int, Node | None]:
+             args: list[str] | None = None, name: str | None = None,
+             refuse_while_running: bool = True) -> tuple[int, Node | None]:
     """Run a node executable with the Jazzy init/shutdown idiom; return (code, node).
 
     ``run(node)`` does the work and returns the exit code. Ctrl-C and SIGTERM end it
     cleanly; the node is destroyed (its ``destroy_node`` does any closing) and rclpy
-    shut down whatever happens. With ``name``, a ValueError (a bad parameter) is
-    printed as ``name: reason`` and gives code 2; without, it propagates.
+    shut down whatever happens. With ``name``, a ValueError or a parameter outside its
+    declared range or type (bad input) is printed as ``name: reason`` and gives code 2
+    (while ``run`` works too unless ``refuse_while_running`` is false: there it is a
+    fault, with its traceback); without, it propagates.
     """
     stop = init_for_main(args)
     node = None
@@ -129,8 +133,8 @@ def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
     except RuntimeError:
         if not stop.requested:
             raise
-    except ValueError as error:
-        if name is None:
+    except (ValueError, ParameterException) as error:
+        if name is None or (node is not None and not refuse_while_running):
             raise
         print(f'{name}: {error}', file=sys.stderr)
         code = 2
@@ -194,6 +198,10 @@ def _spin(node: Node) -> int:
     return 0
 
 
-def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Spin one node until Ctrl-C (or SIGTERM), or until it sets ``finished``."""
-    run_node(make_node, _spin, args)
+def spin_node(make_node: Callable[[], Node], args: list[str] | None = None,
+              name: str | None = None) -> int:
+    """Spin one node until Ctrl-C (or SIGTERM), or until it sets ``finished``; return its code.
+
+    With ``name``, a bad parameter at construction is one line and code 2 (see :func:`run_node`).
+    """
+    return run_node(make_node, _spin, args, name, refuse_while_running=False)[0]

@@ -42,6 +42,7 @@ new episode.
 from collections import Counter
 from dataclasses import dataclass
 import math
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -398,7 +399,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the sim node until Ctrl-C."""
-    spin_node(SimNode, args)
+    sys.exit(spin_node(SimNode, args, 'sim_node'))
 
 
 if __name__ == '__main__':
