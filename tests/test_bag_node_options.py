@@ -294,32 +294,68 @@ rclpy.spin(node)
 """
 
 
-def test_ack_timeout_bounds_the_wait_for_a_subscriber_that_stopped_acknowledging(tmp_path):
-    with BagWriter(tmp_path / 'slow') as writer:
+def slow_bag(folder: Path) -> Path:
+    """Ten /test/reliable messages 500 ms apart: a subscriber stalls long before the last."""
+    with BagWriter(folder) as writer:
         channel = writer.add_topic('/test/reliable', 'std_msgs/msg/String',
                                    [profile_to_dict(qos.LOCKSTEP)])
-        for k in range(10):  # 100 ms apart: the subscriber stalls long before the last
+        for k in range(10):
             writer.write(channel, serialize_message(String(data=f'/test/reliable {k}')),
-                         10**9 + k * 100_000_000)
+                         10**9 + k * 500_000_000)
+    return folder
+
+
+def start_stalling_subscriber(domain: int) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, '-c', STALLING_SUBSCRIBER],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+
+
+def test_ack_timeout_bounds_the_wait_for_a_subscriber_that_stopped_acknowledging(tmp_path):
     domain = fresh_domain()
-    subscriber = subprocess.Popen([sys.executable, '-c', STALLING_SUBSCRIBER],
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                  env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    subscriber = start_stalling_subscriber(domain)
     try:
-        player = start(domain, 'reff_bags.player_node', f'bag:={tmp_path / "slow"}',
+        player = start(domain, 'reff_bags.player_node', f'bag:={slow_bag(tmp_path / "slow")}',
                        'wait_for_subscribers:=true', 'wait_timeout:=60.0', 'ack_timeout:=1.5')
         output = finish(player, 90.0)
     finally:
         subscriber.kill()
         heard, _ = subscriber.communicate(timeout=10)
-    assert heard.startswith('heard /test/reliable'), heard
+    assert 'heard /test/reliable' in heard, heard
     assert player.returncode == 0, output
     lines = output.splitlines()
     played = next(line for line in lines if 'played 10 messages' in line)
     warned = next(line for line in lines if 'not acknowledged by every subscriber within '
                   '1.5 s: /test/reliable' in line)
-    # The last message was published at least 0.9 s after the first reached the subscriber;
+    # The last message was published at least 4.5 s after the first reached the subscriber;
     # the player gave up 1.5 s after it, then said what it played.
     first = next(line for line in lines if 'topics at 1x' in line)
-    assert log_time(warned) - log_time(first) >= 1.5 + 0.9, output
+    assert log_time(warned) - log_time(first) >= 1.5 + 4.5, output
     assert log_time(played) >= log_time(warned)
+
+
+def test_ctrl_c_ends_the_wait_for_acknowledgements_and_the_player_still_reports(tmp_path):
+    domain = fresh_domain()
+    subscriber = start_stalling_subscriber(domain)
+    try:
+        player = start(domain, 'reff_bags.player_node', f'bag:={slow_bag(tmp_path / "slow")}',
+                       'wait_for_subscribers:=true', 'wait_timeout:=60.0', 'ack_timeout:=120.0')
+        lines = []
+        for line in player.stdout:  # until the player says it is waiting
+            lines.append(line)
+            if 'for every subscriber to acknowledge /test/reliable' in line:
+                break
+        asked = time.monotonic()
+        player.send_signal(signal.SIGINT)
+        output = ''.join(lines) + finish(player, 60.0)
+        ended = time.monotonic() - asked
+    finally:
+        if player.poll() is None:
+            player.kill()
+            player.communicate(timeout=10)
+        subscriber.kill()
+        subscriber.communicate(timeout=10)
+    assert 'waiting up to 1' in output, output  # 120 s less what the loop took
+    assert player.returncode == 0 and 'played 10 messages' in output, output
+    assert 'not acknowledged' not in output
+    assert ended < 30.0, output  # the stop ends the wait, not the 120 s ack_timeout

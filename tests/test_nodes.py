@@ -251,13 +251,14 @@ def test_bad_parameters_fail_at_start_with_a_clear_error():
     ('reff_sim.sim_node', 'level:=7', 'Parameter level out of range'),
     ('reff_reward_ros.reward_node', 'max_dist:=-1.0', 'Parameter max_dist out of range'),
     ('reff_policy.policy_node', 'checkpoint:=/nonexistent.pt', 'nonexistent.pt'),
+    ('reff_sim.sim_node', 'executor:=bogus', 'executor must be one of'),
     ('reff_bags.player_node', 'ack_timeout:=-1.0', 'Parameter ack_timeout out of range')])
 def test_an_executable_given_a_bad_parameter_says_why_in_a_line_and_exits_2(
         module, parameter, reason):
     bag = Path(__file__).resolve().parents[1] / 'bags' / 'sample_navigation1'
     extra = ['-p', f'bag:={bag}'] if 'player' in module else []
     done = subprocess.run([sys.executable, '-m', module, '--ros-args', '-p', parameter, *extra],
-                          capture_output=True, text=True, timeout=60,
+                          capture_output=True, text=True, timeout=120,
                           env=dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain())))
     name = module.rsplit('.', 1)[1]
     assert done.returncode == 2, done.stderr

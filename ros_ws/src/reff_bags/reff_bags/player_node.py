@@ -9,8 +9,9 @@ the recorded timing), ``loop``, ``start_offset`` (seconds into the bag),
 ``remap`` (``from:=to`` pairs), ``topics`` (a subset), ``delay`` and
 ``wait_for_subscribers`` before the first message, and ``ack_timeout`` (how long
 to wait at the end for every reliable subscriber to acknowledge what it was sent:
-the last messages are otherwise lost with the process). ``/clock`` carries the bag's
-time (the recorded ``/clock`` topic is then not replayed). A damaged chunk of a
+the last messages are otherwise lost with the process; a stop request cuts it
+short). ``/clock`` carries the bag's time (the recorded ``/clock`` topic is then
+not replayed). A damaged chunk of a
 bag is skipped (a warning says what it lost, as it is met) and playing goes on
 with the next intact one; at the end the node says what was lost and exits
 non-zero. With ``loop`` a damaged bag is played over and over, its damaged
@@ -44,6 +45,8 @@ from reff_ros.conversions import ns_to_time
 from reff_ros.node_runner import run_node
 
 CLOCK_TOPIC = '/clock'
+ACK_SLICE = 0.1
+"""Longest single wait for acknowledgements, s: a stop request waits no longer."""
 
 
 def parse_remaps(pairs: list[str]) -> dict[str, str]:
@@ -176,7 +179,10 @@ class PlayerNode(Node):
             if not damage:
                 raise
         else:  # played to the end (a stop request skips this and exits at once)
-            self._wait_for_acknowledgements()
+            try:
+                self._wait_for_acknowledgements()
+            except KeyboardInterrupt:  # stopped while waiting: the summary still follows
+                pass
         if damage:
             passes = (f' in {self.passes} pass{"" if self.passes == 1 else "es"}'
                       if self.loop else '')
@@ -194,10 +200,21 @@ class PlayerNode(Node):
         publishers = dict(self._topic_publishers)
         if self._clock_publisher is not None:
             publishers[CLOCK_TOPIC] = self._clock_publisher
-        unacknowledged = [
-            name for name, publisher in sorted(publishers.items())
-            if not publisher.wait_for_all_acked(
-                Duration(seconds=max(0.0, deadline - time.monotonic())))]
+        unacknowledged = []
+        said = False
+        for name, publisher in sorted(publishers.items()):
+            # Short waits: the call holds the interpreter, and a stop request is acted on
+            # only between them.
+            while not publisher.wait_for_all_acked(Duration(seconds=min(
+                    ACK_SLICE, max(0.0, deadline - time.monotonic())))):
+                if time.monotonic() >= deadline:
+                    unacknowledged.append(name)
+                    break
+                if not said:
+                    said = True
+                    self.get_logger().info(
+                        f'waiting up to {deadline - time.monotonic():.1f} s for every '
+                        f'subscriber to acknowledge {name}')
         if unacknowledged:
             self.get_logger().warning(
                 f'not acknowledged by every subscriber within {self.ack_timeout:g} s: '

@@ -11,7 +11,8 @@ import time
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidParameterTypeException
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -110,6 +111,11 @@ _stop: StopRequest | None = None
 """This process's stop handling, once :func:`init_for_main` installed it."""
 
 
+BAD_INPUT = (ValueError, InvalidParameterValueException, InvalidParameterTypeException)
+"""What a bad parameter raises: a node's own check, or a value outside its descriptor's range
+or of the wrong type (rclpy's other parameter errors are faults in the code, not bad input)."""
+
+
 def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
              args: list[str] | None = None, name: str | None = None,
              refuse_while_running: bool = True) -> tuple[int, Node | None]:
@@ -133,7 +139,7 @@ def run_node(make_node: Callable[[], Node], run: Callable[[Node], int],
     except RuntimeError:
         if not stop.requested:
             raise
-    except (ValueError, ParameterException) as error:
+    except BAD_INPUT as error:
         if name is None or (node is not None and not refuse_while_running):
             raise
         print(f'{name}: {error}', file=sys.stderr)
@@ -179,8 +185,7 @@ def make_executor(node: Node, default: str = 'single_threaded',
     return executor
 
 
-def _spin(node: Node) -> int:
-    executor = make_executor(node, NODE_EXECUTOR)
+def _spin(node: Node, executor: Executor) -> int:
     stop = _stop if _stop is not None else StopRequest()
     # A bounded wait: Python runs the signal handler only between waits, and the loop
     # reads what it set. A node that sets ``finished`` (policy_node after online
@@ -202,6 +207,19 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None,
               name: str | None = None) -> int:
     """Spin one node until Ctrl-C (or SIGTERM), or until it sets ``finished``; return its code.
 
-    With ``name``, a bad parameter at construction is one line and code 2 (see :func:`run_node`).
+    With ``name``, a bad parameter at construction (the ``executor`` one included) is one
+    line and code 2 (see :func:`run_node`).
     """
-    return run_node(make_node, _spin, args, name, refuse_while_running=False)[0]
+    executors = []
+
+    def make() -> Node:
+        node = make_node()
+        try:
+            executors.append(make_executor(node, NODE_EXECUTOR))
+        except ValueError:
+            node.destroy_node()
+            raise
+        return node
+
+    return run_node(make, lambda node: _spin(node, executors[0]), args, name,
+                    refuse_while_running=False)[0]
