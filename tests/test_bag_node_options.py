@@ -5,6 +5,7 @@ stops the recording, keeps what was written and exits 1; ``exclude``, ``all_topi
 ``use_sim_time``. Player: ``qos_override``, ``delay``, ``wait_timeout`` and ``ack_timeout``.
 """
 
+from contextlib import contextmanager
 import os
 from pathlib import Path
 import re
@@ -305,23 +306,35 @@ def slow_bag(folder: Path) -> Path:
     return folder
 
 
-def start_stalling_subscriber(domain: int) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, '-c', STALLING_SUBSCRIBER],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+@contextmanager
+def playing_to_a_stalling_subscriber(tmp_path: Path, ack_timeout: float):
+    """Yield (player, heard): the slow bag played to a subscriber that stalls on its first message.
+
+    ``heard`` gets the subscriber's output once both processes are gone.
+    """
+    domain = fresh_domain()
+    subscriber = subprocess.Popen([sys.executable, '-c', STALLING_SUBSCRIBER],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+    heard = []
+    player = None
+    try:
+        player = start(domain, 'reff_bags.player_node', f'bag:={slow_bag(tmp_path / "slow")}',
+                       'wait_for_subscribers:=true', 'wait_timeout:=60.0',
+                       f'ack_timeout:={ack_timeout}')
+        yield player, heard
+    finally:
+        if player is not None and player.poll() is None:
+            player.kill()
+            player.communicate(timeout=10)
+        subscriber.kill()
+        heard.append(subscriber.communicate(timeout=10)[0])
 
 
 def test_ack_timeout_bounds_the_wait_for_a_subscriber_that_stopped_acknowledging(tmp_path):
-    domain = fresh_domain()
-    subscriber = start_stalling_subscriber(domain)
-    try:
-        player = start(domain, 'reff_bags.player_node', f'bag:={slow_bag(tmp_path / "slow")}',
-                       'wait_for_subscribers:=true', 'wait_timeout:=60.0', 'ack_timeout:=1.5')
+    with playing_to_a_stalling_subscriber(tmp_path, 1.5) as (player, heard):
         output = finish(player, 90.0)
-    finally:
-        subscriber.kill()
-        heard, _ = subscriber.communicate(timeout=10)
-    assert 'heard /test/reliable' in heard, heard
+    assert 'heard /test/reliable' in heard[0], heard
     assert player.returncode == 0, output
     lines = output.splitlines()
     played = next(line for line in lines if 'played 10 messages' in line)
@@ -335,11 +348,7 @@ def test_ack_timeout_bounds_the_wait_for_a_subscriber_that_stopped_acknowledging
 
 
 def test_ctrl_c_ends_the_wait_for_acknowledgements_and_the_player_still_reports(tmp_path):
-    domain = fresh_domain()
-    subscriber = start_stalling_subscriber(domain)
-    try:
-        player = start(domain, 'reff_bags.player_node', f'bag:={slow_bag(tmp_path / "slow")}',
-                       'wait_for_subscribers:=true', 'wait_timeout:=60.0', 'ack_timeout:=120.0')
+    with playing_to_a_stalling_subscriber(tmp_path, 120.0) as (player, _):
         lines = []
         for line in player.stdout:  # until the player says it is waiting
             lines.append(line)
@@ -349,12 +358,6 @@ def test_ctrl_c_ends_the_wait_for_acknowledgements_and_the_player_still_reports(
         player.send_signal(signal.SIGINT)
         output = ''.join(lines) + finish(player, 60.0)
         ended = time.monotonic() - asked
-    finally:
-        if player.poll() is None:
-            player.kill()
-            player.communicate(timeout=10)
-        subscriber.kill()
-        subscriber.communicate(timeout=10)
     assert 'waiting up to 1' in output, output  # 120 s less what the loop took
     assert player.returncode == 0 and 'played 10 messages' in output, output
     assert 'not acknowledged' not in output
