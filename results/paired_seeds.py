@@ -7,6 +7,8 @@ how many seeds rose or fell, and a one-sided Wilcoxon signed-rank p (variation >
 
     .venv/bin/python results/paired_seeds.py results/nine_cost1_2M/level2_5seeds/results.json \
         results/bound_penalty_cost1_2M/b2/results.json --method reff
+
+With several methods (``--method gcpo aim``) each row names its method too.
 """
 
 import argparse
@@ -22,28 +24,32 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('reference', type=Path, help="the reference's results.json")
     parser.add_argument('variation', type=Path, help="the variation's results.json")
-    parser.add_argument('--method', default='reff')
+    parser.add_argument('--method', nargs='+', default=['reff'],
+                        help='one method, or several (a row per task and method)')
     args = parser.parse_args()
     reference = json.loads(args.reference.read_text())
     variation = json.loads(args.variation.read_text())
-    print('| task | seeds | per seed: reference -> variation | reference % | variation % '
-          '| rose / fell | p (variation > reference) |')
-    print('|---|---|---|---|---|---|---|')
+    several = len(args.method) > 1
+    print('| task |' + (' method |' if several else '') + ' seeds | per seed: reference -> '
+          'variation | reference % | variation % | rose / fell | p (variation > reference) |')
+    print('|---|' + ('---|' if several else '') + '---|---|---|---|---|---|')
     for task, cells in variation.items():
-        if args.method not in cells or args.method not in reference.get(task, {}):
-            continue
-        before, after = per_seed(reference[task][args.method]), per_seed(cells[args.method])
-        seeds = sorted(set(before) & set(after), key=int)
-        if not seeds:
-            continue
-        old, new = [before[s] for s in seeds], [after[s] for s in seeds]
-        pairs = ', '.join(f'{s}: {a:.1f} -> {b:.1f}' for s, a, b in zip(seeds, old, new))
-        differences = [b - a for a, b in zip(old, new)]
-        rose, fell = sum(d > 0 for d in differences), sum(d < 0 for d in differences)
-        p = (wilcoxon(new, old, alternative='greater').pvalue
-             if any(differences) else float('nan'))
-        print(f'| {task} | {len(seeds)} | {pairs} | {sum(old) / len(old):.1f} | '
-              f'{sum(new) / len(new):.1f} | {rose} / {fell} | {p:.3f} |')
+        for method in args.method:
+            if method not in cells or method not in reference.get(task, {}):
+                continue
+            before, after = per_seed(reference[task][method]), per_seed(cells[method])
+            seeds = sorted(set(before) & set(after), key=int)
+            if not seeds:
+                continue
+            old, new = [before[s] for s in seeds], [after[s] for s in seeds]
+            pairs = ', '.join(f'{s}: {a:.1f} -> {b:.1f}' for s, a, b in zip(seeds, old, new))
+            differences = [b - a for a, b in zip(old, new)]
+            rose, fell = sum(d > 0 for d in differences), sum(d < 0 for d in differences)
+            p = (wilcoxon(new, old, alternative='greater').pvalue
+                 if any(differences) else float('nan'))
+            print(f'| {task} |' + (f' {method} |' if several else '')
+                  + f' {len(seeds)} | {pairs} | {sum(old) / len(old):.1f} | '
+                  f'{sum(new) / len(new):.1f} | {rose} / {fell} | {p:.3f} |')
 
 
 if __name__ == '__main__':

@@ -89,3 +89,16 @@ def test_paired_seeds_pairs_each_seed_of_both_and_tests_the_rise(tmp_path):
             '4: 8.0 -> 50.0, 5: 99.0 -> 98.0 | 38.4 | 77.6 | 4 / 1 | 0.062 |') in out
     # A task missing from either side has no row.
     assert 'fading2' not in out and 'navigation2' not in out
+    # Several methods: a row per task and method, each naming its method; a method on one
+    # side only has none.
+    reference['building2']['aim'] = cell({1: 50.0, 2: 40.0})
+    variation['building2']['aim'] = cell({1: 30.0, 2: 40.0})
+    variation['building2']['ngu'] = cell({1: 30.0})
+    (tmp_path / 'a.json').write_text(json.dumps(reference))
+    (tmp_path / 'b.json').write_text(json.dumps(variation))
+    out = _script('paired_seeds.py', str(tmp_path / 'a.json'), str(tmp_path / 'b.json'),
+                  '--method', 'reff', 'aim', 'ngu')
+    assert '| building2 | reff | 5 | 1: 10.0 -> 80.0' in out
+    assert ('| building2 | aim | 2 | 1: 50.0 -> 30.0, 2: 40.0 -> 40.0 | 45.0 | 35.0 | 0 / 1 |'
+            in out)
+    assert '| ngu |' not in out and out.splitlines()[0].startswith('| task | method | seeds |')
