@@ -252,6 +252,7 @@ def test_bad_parameters_fail_at_start_with_a_clear_error():
     ('reff_reward_ros.reward_node', 'max_dist:=-1.0', 'Parameter max_dist out of range'),
     ('reff_policy.policy_node', 'checkpoint:=/nonexistent.pt', 'nonexistent.pt'),
     ('reff_sim.sim_node', 'executor:=bogus', 'executor must be one of'),
+    ('reff_reward_ros.reward_node', 'executor:=5', 'executor'),
     ('reff_bags.player_node', 'ack_timeout:=-1.0', 'Parameter ack_timeout out of range')])
 def test_an_executable_given_a_bad_parameter_says_why_in_a_line_and_exits_2(
         module, parameter, reason):

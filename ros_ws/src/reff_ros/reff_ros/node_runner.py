@@ -216,7 +216,7 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None,
         node = make_node()
         try:
             executors.append(make_executor(node, NODE_EXECUTOR))
-        except ValueError:
+        except BAD_INPUT:
             node.destroy_node()
             raise
         return node
